@@ -169,6 +169,57 @@ optimisation:
   function_tolerance: 1e-08        # relative cost change that ends a solve
   threads: 0                       # threads; 0: hardware concurrency
 
+# export: which maps to write, from which frames.
+export:
+  mesh: true                       # write mesh.glb and mesh.ply (TSDF fusion + marching cubes)
+  octomap: true                    # write map.bt, map.ot and occupancy.png/.yaml
+  cloud: true                      # write cloud.ply (fused coloured points)
+  frame_stride: 1                  # fuse every n-th frame of the trajectory
+  cloud_voxel: 0.01                # m, voxel of cloud.ply's downsampling
+  cloud_pixel_stride: 2            # px, back-project every n-th pixel into cloud.ply
+
+# export, mesh: TSDF fusion in sparse voxel blocks.
+tsdf:
+  voxel_size: 0.01                 # voxel side, m
+  truncation: 4                    # truncation distance, voxels
+  max_depth: 3                     # depth beyond is not integrated, m
+  min_depth: 0.1                   # depth nearer is not integrated, m
+  block_size: 8                    # voxels per block side (unit of allocation)
+  colour: true                     # accumulate colour
+  weighting: depth                 # per-measurement weight: depth (1/sigma(z)^2, 1 at 1 m) | constant (1)
+  max_weight: 100                  # accumulated weights saturate here
+  pixel_stride: 1                  # allocate blocks from every n-th depth pixel, px
+
+# export, mesh: marching cubes and clean-up.
+mesh:
+  min_weight: 1                    # voxels with less accumulated weight are unobserved
+  min_component_triangles: 0       # connected components with fewer triangles are removed; 0: keep all
+
+# export, mesh: the binary glTF 2.0 file.
+gltf:
+  up_axis: -y                      # up axis of the world frame; rotated onto glTF's +Y (see gltf_writer.h)
+  srgb_to_linear: true             # convert sRGB vertex colours to glTF's linear COLOR_0
+  double_sided: false              # material.doubleSided: viewers draw back faces too
+
+# export, voxel map: OctoMap by ray casting (.bt, .ot with colour).
+octomap:
+  resolution: 0.05                 # voxel edge at the finest level, m
+  max_range: 4                     # longer measurements only clear free space to here, m
+  pixel_stride: 4                  # cast the rays of every n-th pixel in u and v
+  prob_hit: 0.7                    # P(occupied) of a voxel holding an endpoint (> 0.5)
+  prob_miss: 0.4                   # P(occupied) of a voxel a ray passes through (< 0.5)
+  clamp_min: 0.1192                # lower clamping bound of the occupancy probability
+  clamp_max: 0.971                 # upper clamping bound of the occupancy probability
+  occupancy_threshold: 0.5         # P(occupied) above which a voxel is occupied
+  discretize: false                # one ray per endpoint voxel instead of per pixel (faster)
+  colour: true                     # also build the coloured tree written as .ot
+
+# export, voxel map: 2D occupancy grid (ROS map_server PNG + YAML).
+occupancy:
+  up_axis: -y                      # up axis of the world frame; becomes the map's +z
+  z_min: -1                        # height slice of the grid, lower end, map frame, m
+  z_max: 0.3                       # height slice of the grid, upper end, map frame, m
+
 # Trajectory evaluation against ground truth (TUM RGB-D definitions).
 eval:
   max_dt: 0.02                     # association tolerance |t_est - t_gt|, s

@@ -1,6 +1,8 @@
 add_subdirectory(decode)
 add_subdirectory(depth_filter)
 add_subdirectory(features)
+add_subdirectory(imu)
 add_subdirectory(registration)
 add_subdirectory(loop_closure)
 add_subdirectory(optimisation)
+add_subdirectory(export)

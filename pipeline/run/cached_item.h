@@ -32,17 +32,20 @@ class SequentialStats {
 
 // The item's value from its entry, or computed, stored and returned (always computed when the stage
 // is forced). A damaged entry is recomputed.
+// `hit` (optional) tells whether the value came from the cache.
 template <class T>
 T GetOrCompute(RunContext* ctx, const std::string& stage, int version, const StageKey& key,
                const std::function<T()>& compute, const std::function<void(const T&, EntryWriter*)>& save,
-               const std::function<T(const CacheEntry&)>& load, SequentialStats* stats) {
+               const std::function<T(const CacheEntry&)>& load, SequentialStats* stats, bool* hit = nullptr) {
   const bool forced = ctx->Forced(stage);
   bool damaged = false;
+  if (hit != nullptr) *hit = false;
   if (!forced) {
     if (auto entry = ctx->cache().Lookup(stage, key.digest, Cache::Load::kKeepFiles, &damaged)) {
       try {
         T value = load(*entry);
         stats->Hit();
+        if (hit != nullptr) *hit = true;
         return value;
       } catch (const std::exception& e) {
         ctx->cache().Discard(stage, key.digest, std::string("cannot decode: ") + e.what());

@@ -12,6 +12,7 @@
 #include "pipeline/run/run_manifest.h"
 #include "stages/decode/decode_stage.h"
 #include "stages/depth_filter/depth_filter_stage.h"
+#include "stages/export/export_stage.h"
 #include "stages/features/cloud_stage.h"
 #include "stages/features/features_stage.h"
 #include "stages/loop_closure/loop_closure_stage.h"
@@ -163,9 +164,23 @@ void Evaluate(const SessionInfo& session, const std::vector<StampedPose>& trajec
 
 }  // namespace
 
+nlohmann::json StageSections() {
+  // The config sections whose options enter each stage's cache keys (run.json "stage_sections").
+  return {{"decode", {"decode"}},
+          {"depth_filter", {"depth_filter"}},
+          {"features", {"features"}},
+          {"features_3d", {"cloud"}},
+          {"registration", {"registration", "matching", "ransac", "global", "icp"}},
+          {"vocabulary", {"vocabulary"}},
+          {"loop_closure", {"loop_closure", "registration", "matching", "ransac", "global", "icp"}},
+          {"optimisation", {"optimisation"}},
+          {"export", {"export", "tsdf", "mesh", "gltf", "octomap", "occupancy"}}};
+}
+
 const std::vector<std::string>& StageNames() {
   static const std::vector<std::string> names = {"decode",       "depth_filter", "features",     "features_3d",
-                                                 "registration", "vocabulary",   "loop_closure", "optimisation"};
+                                                 "registration", "vocabulary",   "loop_closure", "optimisation",
+                                                 "export"};
   return names;
 }
 
@@ -192,7 +207,9 @@ RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const Co
     if (IsStaleTempName(f.path().filename().string())) std::filesystem::remove(f.path(), ec);
   nlohmann::json& m = result.manifest;
   m = {{"recon_version", kVersionString}, {"run", name}, {"started", NowIso8601()}, {"status", "running"},
-       {"threads", ctx.threads()}, {"until", req.until}, {"config", loader.ToJson()}};
+       {"threads", ctx.threads()}, {"until", req.until}, {"config", loader.ToJson()},
+       {"work_dir", std::filesystem::absolute(req.work_dir).lexically_normal().string()},
+       {"stage_sections", StageSections()}};
   log->Info("session {} ({} format, {} frames; intrinsics from {})", session.dir.string(), session.format,
             session.frames.size(), session.intrinsics_source);
 
@@ -259,6 +276,13 @@ RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const Co
     WriteGraphOutputs(result.run_dir, optimisation, &m);
     EvaluateOdometry(session, registration.Trajectory(), cfg, &m);
     Evaluate(session, optimisation.Trajectory(), registration.edges(), cfg, log, result.run_dir, &m);
+    if (stop_after("optimisation")) return finish_ok();
+    std::map<size_t, StampedPose> poses;
+    const std::vector<StampedPose> final_trajectory = optimisation.Trajectory();
+    for (size_t k = 0; k < final_trajectory.size(); ++k) poses[registration.frames()[k]] = final_trajectory[k];
+    ExportStage exporter(&ctx, decode, depth_filter, poses, cfg.exporting);
+    exporter.Run(result.run_dir);
+    for (const auto& item : exporter.outputs().items()) m["outputs"][item.key()] = item.value();
     return finish_ok();
   } catch (const Error& e) {
     m["error"] = {{"message", e.what()}, {"exit_code", static_cast<int>(e.code())}};

@@ -25,6 +25,9 @@ struct RunRequest {
 // The stage names, in data-flow order.
 const std::vector<std::string>& StageNames();
 
+// For each stage, the config sections whose options are part of its cache keys.
+nlohmann::json StageSections();
+
 struct RunResult {
   std::filesystem::path run_dir;  // runs/<name>
   nlohmann::json manifest;        // what run.json holds

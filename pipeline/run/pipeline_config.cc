@@ -32,6 +32,13 @@ ConfigLoader MakeConfigLoader(PipelineConfig* c) {
                   &c->vocabulary),
       MakeSection("optimisation", "optimisation: Ceres pose graph over the keyframes, robust loop edges.",
                   &c->optimisation),
+      MakeSection("export", "export: which maps to write, from which frames.", &c->exporting.export_options),
+      MakeSection("tsdf", "export, mesh: TSDF fusion in sparse voxel blocks.", &c->exporting.tsdf),
+      MakeSection("mesh", "export, mesh: marching cubes and clean-up.", &c->exporting.mesh),
+      MakeSection("gltf", "export, mesh: the binary glTF 2.0 file.", &c->exporting.gltf),
+      MakeSection("octomap", "export, voxel map: OctoMap by ray casting (.bt, .ot with colour).", &c->exporting.octomap),
+      MakeSection("occupancy", "export, voxel map: 2D occupancy grid (ROS map_server PNG + YAML).",
+                  &c->exporting.occupancy),
       MakeSection("eval", "Trajectory evaluation against ground truth (TUM RGB-D definitions).", &c->eval),
   });
 }

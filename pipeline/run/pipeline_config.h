@@ -11,6 +11,7 @@
 #include "stages/depth_filter/depth_filter.h"
 #include "stages/features/cloud_features.h"
 #include "stages/features/orb_features.h"
+#include "stages/export/export_stage.h"
 #include "stages/loop_closure/loop_closure_stage.h"
 #include "stages/loop_closure/vocabulary.h"
 #include "stages/optimisation/optimiser.h"
@@ -46,6 +47,7 @@ struct PipelineConfig {
   LoopClosureOptions loop_closure;
   VocabularyOptions vocabulary;
   OptimiserOptions optimisation;
+  ExportConfig exporting;
   EvalOptions eval;
 };
 

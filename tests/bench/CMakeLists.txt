@@ -17,3 +17,16 @@ if(RECON_BUILD_BENCHMARKS)
   target_compile_options(pose_graph_bench PRIVATE ${RECON_WARNINGS})
   target_link_libraries(pose_graph_bench PRIVATE stage_optimisation_core benchmark::benchmark)
 endif()
+# ---- export_bench: TSDF integration and marching cubes (stage_export_mesh) ----------------------
+if(RECON_BUILD_BENCHMARKS)
+  add_executable(export_bench export_bench.cc)
+  target_compile_options(export_bench PRIVATE ${RECON_WARNINGS})
+  target_link_libraries(export_bench PRIVATE stage_export_mesh recon_eval recon_test_support opencv_imgcodecs
+                        benchmark::benchmark)
+endif()
+# ---- end export_bench ----------------------------------------------------------------------------
+# ---- export_bench, OctoMap part: BM_OctoMapInsert (stage_export_writers) -------------------------
+if(RECON_BUILD_BENCHMARKS)
+  target_link_libraries(export_bench PRIVATE stage_export_writers)
+endif()
+# ---- end export_bench, OctoMap part ---------------------------------------------------------------

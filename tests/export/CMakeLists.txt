@@ -1,0 +1,6 @@
+# ---- tsdf_test: TSDF fusion and mesh extraction (stage_export_mesh) -------------------------------
+recon_add_test(tsdf_test SOURCES tsdf_test.cc DEPS stage_export_mesh recon_synth)
+# ---- end tsdf_test -------------------------------------------------------------------------------
+# ---- writers_test: glTF / PLY / OctoMap / occupancy grid writers (stage_export_writers) -----------
+recon_add_test(writers_test SOURCES writers_test.cc DEPS stage_export_writers recon_synth TinyGLTF::TinyGLTF octomap)
+# ---- end writers_test ----------------------------------------------------------------------------
