@@ -19,6 +19,7 @@ add_subdirectory(optimisation)
 add_subdirectory(export)
 add_subdirectory(bench)
 add_subdirectory(e2e)
+add_subdirectory(compare)
 
 recon_add_test(decode_test SOURCES decode/session_reader_test.cc decode/decode_stage_test.cc
   DEPS stage_decode stage_depth_filter opencv_imgcodecs)

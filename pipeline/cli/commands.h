@@ -18,5 +18,8 @@ Action AddRunCommand(CLI::App* app, Logger* log);
 Action AddEvalCommand(CLI::App* app, Logger* log);
 Action AddSynthCommand(CLI::App* app, Logger* log);
 Action AddInspectCommand(CLI::App* app, Logger* log);
+Action AddCompareCommand(CLI::App* app, Logger* log);
+Action AddBatchCommand(CLI::App* app, Logger* log);
+Action AddReportCommand(CLI::App* app, Logger* log);
 
 }  // namespace recon

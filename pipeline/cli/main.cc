@@ -24,6 +24,11 @@ int main(int argc, char** argv) {
   add("eval", "Evaluate a TUM trajectory against ground truth (ATE, RPE).", recon::AddEvalCommand);
   add("synth", "Generate a synthetic RGB-D + IMU session with exact ground truth.", recon::AddSynthCommand);
   add("inspect", "Show what a work directory's cache and runs hold.", recon::AddInspectCommand);
+  add("compare", "Compare two runs stage by stage: the first difference and why, and what each stage produced.",
+      recon::AddCompareCommand);
+  add("batch", "Run every session under a folder (N at a time, one shared cache) and summarise.",
+      recon::AddBatchCommand);
+  add("report", "Write a self-contained HTML report of a run (plots, 3D mesh view).", recon::AddReportCommand);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

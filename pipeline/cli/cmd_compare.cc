@@ -1,0 +1,76 @@
+// `recon compare RUN_A RUN_B`: what differs between two runs, stage by stage (pipeline/compare).
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <filesystem>
+
+#include "pipeline/cli/commands.h"
+#include "pipeline/compare/compare.h"
+#include "pipeline/compare/fail_rules.h"
+#include "pipeline/core/fs.h"
+#include "pipeline/core/log.h"
+
+namespace recon {
+
+Action AddCompareCommand(CLI::App* app, Logger* log) {
+  struct Args {
+    std::string run_a, run_b;
+    bool json = false;
+    std::string html;
+    std::vector<std::string> fail_on;
+    bool quiet = false;
+  };
+  auto a = std::make_shared<Args>();
+  app->add_option("run_a", a->run_a, "the baseline run folder (WORK/runs/NAME)")->required();
+  app->add_option("run_b", a->run_b, "the candidate run folder (WORK/runs/NAME)")->required();
+  app->add_flag("--json", a->json, "print the comparison as JSON");
+  app->add_option("--html", a->html, "also write a self-contained HTML page (the runs side by side) to this file");
+  app->add_option("--fail-on", a->fail_on, "comma-separated rules; exit code 5 when one fires (see below; repeatable)");
+  app->add_flag("-q,--quiet", a->quiet, "only warnings and errors on stderr");
+  app->footer(
+      FailRulesHelp() +
+      "Exit codes: 0 compared (differences are not failures), 2 usage or a bad --fail-on rule, 3 a run "
+      "folder or its run.json missing or invalid, 4 the HTML file cannot be written, 5 a --fail-on rule fired.");
+  return [a, log]() {
+    if (a->quiet) log->SetLevel(LogLevel::kWarn);
+    std::string joined;
+    for (const std::string& r : a->fail_on) joined += (joined.empty() ? "" : ",") + r;
+    // Rules are parsed before anything is read, so that a typo fails fast with exit code 2.
+    const std::vector<FailRule> rules = joined.empty() ? std::vector<FailRule>{} : ParseFailRules(joined);
+    const Comparison c = CompareRuns(a->run_a, a->run_b, CompareOptions{}, log);
+    const std::vector<RuleOutcome> outcomes = EvaluateFailRules(rules, c);
+    bool fired = false;
+    for (const RuleOutcome& o : outcomes) fired = fired || o.fired;
+    if (a->json) {
+      nlohmann::json j = ComparisonToJson(c);
+      j["fail_on"] = nlohmann::json::array();
+      for (const RuleOutcome& o : outcomes)
+        j["fail_on"].push_back({{"rule", o.rule.text},
+                                {"evaluated", o.evaluated},
+                                {"fired", o.fired},
+                                {"value", o.evaluated ? nlohmann::json(o.value) : nlohmann::json()},
+                                {"threshold", o.evaluated ? nlohmann::json(o.threshold) : nlohmann::json()}});
+      std::printf("%s\n", j.dump(1).c_str());
+    } else {
+      std::string text = FormatComparison(c);
+      if (!outcomes.empty()) text += "fail-on:\n";
+      for (const RuleOutcome& o : outcomes) text += "    " + o.message + "\n";
+      std::fputs(text.c_str(), stdout);
+    }
+    if (!a->html.empty()) {
+      const std::filesystem::path out(a->html);
+      const std::filesystem::path dir = out.has_parent_path() ? out.parent_path() : std::filesystem::path(".");
+      CreateDirectories(dir);
+      WriteFileAtomic(out, ComparisonToHtml(c, dir));
+      log->Info("compare: HTML page written to {}", out.string());
+    }
+    for (const RuleOutcome& o : outcomes) {
+      if (o.fired)
+        log->Error("--fail-on {}", o.message);
+      else if (!o.evaluated)
+        log->Warn("--fail-on {}", o.message);
+    }
+    return fired ? kFailOnExitCode : 0;
+  };
+}
+
+}  // namespace recon

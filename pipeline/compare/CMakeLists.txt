@@ -1,0 +1,11 @@
+# recon compare: stage-by-stage comparison of two runs. tinygltf and OctoMap (reading the export
+# stage's mesh.glb and map.bt) stay inside geometry_compare.cc. Debian's tinygltf is a compiled
+# library (TinyGLTF::TinyGLTF; no TINYGLTF_IMPLEMENTATION).
+find_package(TinyGLTF REQUIRED)
+find_package(octomap REQUIRED)
+recon_add_module(recon_compare
+  SOURCES compare.cc compare_html.cc compare_text.cc export_comparator.cc fail_rules.cc geometry_compare.cc
+          graph_comparators.cc ingredients.cc stage_comparators.cc
+  PUBLIC_DEPS recon_core recon_cache recon_eval nlohmann_json::nlohmann_json
+  PRIVATE_DEPS stage_features_core stage_cloud_core TinyGLTF::TinyGLTF ${OCTOMAP_LIBRARIES} fmt::fmt)
+target_include_directories(recon_compare SYSTEM PRIVATE ${OCTOMAP_INCLUDE_DIRS})

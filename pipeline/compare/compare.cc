@@ -1,0 +1,311 @@
+// Walking two runs' stages in data-flow order: keys and digests, the first divergence and its
+// cause (from the cache manifests' key ingredients), then each stage's own comparator.
+#include "pipeline/compare/compare.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <memory>
+#include <set>
+
+#include "pipeline/compare/ingredients.h"
+#include "pipeline/compare/stage_comparators.h"
+#include "pipeline/core/error.h"
+#include "pipeline/core/fs.h"
+
+namespace recon {
+namespace {
+
+namespace fs = std::filesystem;
+
+const nlohmann::json& NullJson() {
+  static const nlohmann::json kNull;  // immutable: a stand-in for "stage absent"
+  return kNull;
+}
+
+const nlohmann::json& FindStage(const RunInfo& run, const std::string& name) {
+  const nlohmann::json& stages = run.manifest["stages"];
+  if (stages.is_array())
+    for (const nlohmann::json& s : stages)
+      if (s.is_object() && s.value("name", "") == name) return s;
+  return NullJson();
+}
+
+std::vector<std::string> StageNamesOf(const RunInfo& run) {
+  std::vector<std::string> names;
+  const nlohmann::json& stages = run.manifest["stages"];
+  if (stages.is_array())
+    for (const nlohmann::json& s : stages)
+      if (s.is_object() && s.contains("name") && s["name"].is_string()) names.push_back(s["name"].get<std::string>());
+  return names;
+}
+
+// A's order, with each stage only B has inserted after the stage that precedes it in B.
+std::vector<std::string> MergeStageOrder(const std::vector<std::string>& a, const std::vector<std::string>& b) {
+  std::vector<std::string> out = a;
+  for (size_t i = 0; i < b.size(); ++i) {
+    if (std::find(out.begin(), out.end(), b[i]) != out.end()) continue;
+    auto pos = out.begin();
+    if (i > 0) {
+      pos = std::find(out.begin(), out.end(), b[i - 1]);
+      pos = pos == out.end() ? out.end() : pos + 1;
+    }
+    out.insert(pos, b[i]);
+  }
+  return out;
+}
+
+std::string Text(const nlohmann::json& j, const char* key) {
+  if (!j.is_object() || !j.contains(key)) return "";
+  return j[key].is_string() ? j[key].get<std::string>() : j[key].dump();
+}
+
+StageComparison BaseComparison(const std::string& name, const nlohmann::json& sa, const nlohmann::json& sb) {
+  StageComparison s;
+  s.name = name;
+  const bool ha = sa.is_object(), hb = sb.is_object();
+  const auto items_a = StageItems(sa), items_b = StageItems(sb);
+  s.items_a = items_a.size();
+  s.items_b = items_b.size();
+  s.digest_a = Text(sa, "digest");
+  s.digest_b = Text(sb, "digest");
+  s.seconds_a = ha ? sa.value("seconds", 0.0) : 0.0;
+  s.seconds_b = hb ? sb.value("seconds", 0.0) : 0.0;
+  for (size_t k = 0; k < std::max(items_a.size(), items_b.size()); ++k)
+    if (k >= items_a.size() || k >= items_b.size() || items_a[k].second != items_b[k].second) ++s.differing_items;
+  if (!ha || !hb) {
+    s.status = ha ? "only in A" : "only in B";
+  } else {
+    // Equal digests mean identical results (the digest is over all item keys).
+    s.status = s.digest_a == s.digest_b && !s.digest_a.empty() && s.differing_items == 0 ? "identical" : "different";
+  }
+  s.values["changed"] = s.identical() ? 0 : 1;
+  s.values["seconds_a"] = s.seconds_a;
+  s.values["seconds_b"] = s.seconds_b;
+  return s;
+}
+
+std::vector<std::string> SectionsOf(const Comparison& c, const std::string& stage) {
+  for (const RunInfo* r : {&c.b, &c.a}) {
+    const nlohmann::json s = r->manifest.value("stage_sections", nlohmann::json::object());
+    if (s.is_object() && s.contains(stage) && s[stage].is_array()) {
+      std::vector<std::string> out;
+      for (const auto& v : s[stage])
+        if (v.is_string()) out.push_back(v.get<std::string>());
+      return out;
+    }
+  }
+  return {stage};
+}
+
+// Why the first differing item of `stage` differs: its manifests' ingredients when both cache
+// entries can be read, else what the run manifests say (config sections, stage versions).
+Divergence Explain(const Comparison& c, const StageComparison& s, const Cache* cache_a, const Cache* cache_b,
+                   const std::map<std::string, std::string>& key_owner) {
+  Divergence d;
+  d.stage = s.name;
+  const nlohmann::json& sa = FindStage(c.a, s.name);
+  const nlohmann::json& sb = FindStage(c.b, s.name);
+  if (!sa.is_object() || !sb.is_object()) {
+    d.reasons.push_back(fmt::format("the stage ran only in {}", sa.is_object() ? "A" : "B"));
+    return d;
+  }
+  const auto items_a = StageItems(sa), items_b = StageItems(sb);
+  if (items_a.size() != items_b.size())
+    d.reasons.push_back(fmt::format("items: {} -> {}", items_a.size(), items_b.size()));
+  size_t k = 0;
+  while (k < items_a.size() && k < items_b.size() && items_a[k].second == items_b[k].second) ++k;
+  if (k >= items_a.size() || k >= items_b.size()) {
+    if (k < items_a.size()) d.item = items_a[k].first;
+    if (k < items_b.size()) d.item = items_b[k].first;
+    if (items_a.size() == items_b.size()) d.reasons.push_back("same item keys; the digests differ");
+    return d;
+  }
+  d.item = items_a[k].first == items_b[k].first ? items_a[k].first : items_a[k].first + " / " + items_b[k].first;
+  d.detail["key_a"] = items_a[k].second;
+  d.detail["key_b"] = items_b[k].second;
+  const auto ea = LoadEntry(cache_a, s.name, items_a[k].second);
+  const auto eb = LoadEntry(cache_b, s.name, items_b[k].second);
+  if (ea && eb) {
+    const IngredientDiff diff = DiffIngredients(ea->manifest().value("ingredients", nlohmann::json::object()),
+                                                eb->manifest().value("ingredients", nlohmann::json::object()), s.name,
+                                                SectionsOf(c, s.name), key_owner);
+    d.reasons.insert(d.reasons.end(), diff.reasons.begin(), diff.reasons.end());
+    d.detail.update(diff.detail);
+    d.detail["source"] = "cache manifests";
+    return d;
+  }
+  // Without both manifests: the options of the stage's config sections and its version.
+  d.detail["source"] = "run manifests";
+  d.reasons.push_back(fmt::format("cache entry of '{}' not available in {}: cause inferred from the run configs",
+                                  d.item,
+                                  !ea && !eb ? "either run"
+                                  : !ea      ? "A"
+                                             : "B"));
+  const std::vector<std::string> sections = SectionsOf(c, s.name);
+  for (const CompareRow& row : c.config_diff)
+    for (const std::string& sec : sections)
+      if (row.label.rfind(sec + ".", 0) == 0) d.reasons.push_back(fmt::format("{}: {} -> {}", row.label, row.a, row.b));
+  if (sa.value("version", 0) != sb.value("version", 0))
+    d.reasons.push_back(fmt::format("stage version {} -> {}", sa.value("version", 0), sb.value("version", 0)));
+  return d;
+}
+
+bool HasExportFiles(const RunInfo& r) { return fs::exists(r.dir / "mesh.glb") || fs::exists(r.dir / "map.bt"); }
+
+}  // namespace
+
+void CompareOptions::Check() const {
+  if (depth_frames < 1) throw UsageError("compare: depth_frames must be at least 1");
+  if (max_items < 1) throw UsageError("compare: max_items must be at least 1");
+  if (chamfer_points < 1) throw UsageError("compare: chamfer_points must be at least 1");
+  if (!(depth_change_m >= 0)) throw UsageError("compare: depth_change_m must be >= 0");
+}
+
+double StageComparison::TimeRatio() const { return seconds_a > 0 ? seconds_b / seconds_a : 0.0; }
+
+bool Comparison::Identical() const {
+  for (const StageComparison& s : stages)
+    if (!s.identical() && s.status != "no stage record") return false;
+  return true;
+}
+
+const StageComparison* Comparison::Stage(const std::string& name) const {
+  for (const StageComparison& s : stages)
+    if (s.name == name) return &s;
+  return nullptr;
+}
+
+size_t Comparison::DifferentStages() const {
+  size_t n = 0;
+  for (const StageComparison& s : stages) n += !s.identical() && s.status != "no stage record";
+  return n;
+}
+
+RunInfo LoadRun(const fs::path& dir) {
+  if (!fs::is_directory(dir)) throw InputError(dir.string() + ": run folder does not exist (expected WORK/runs/NAME)");
+  RunInfo r;
+  r.dir = dir;
+  const fs::path file = dir / "run.json";
+  if (!fs::exists(file))
+    throw InputError(file.string() + ": missing (not a run folder, or the run failed: see run.failed.json)");
+  r.manifest = nlohmann::json::parse(ReadInputFile(file), nullptr, false);
+  if (r.manifest.is_discarded() || !r.manifest.is_object())
+    throw InputError(file.string() + ": not a valid run manifest (JSON)");
+  if (!r.manifest.contains("stages") || !r.manifest["stages"].is_array())
+    throw InputError((dir / "run.json").string() + ": not a run manifest (no \"stages\" list)");
+  r.name = r.manifest.value("run", dir.filename().string());
+  // The cache beside the run folder (WORK/runs/NAME -> WORK/cache), else the one run.json names.
+  std::error_code ec;
+  const fs::path beside = fs::absolute(dir, ec).lexically_normal().parent_path().parent_path() / "cache";
+  const fs::path named = fs::path(r.manifest.value("work_dir", "")) / "cache";
+  if (fs::is_directory(beside, ec)) {
+    r.cache_root = beside;
+  } else if (!r.manifest.value("work_dir", "").empty() && fs::is_directory(named, ec)) {
+    r.cache_root = named;
+  }
+  return r;
+}
+
+Comparison CompareRuns(const fs::path& run_a, const fs::path& run_b, const CompareOptions& options, Logger* log) {
+  options.Check();
+  Comparison c;
+  c.a = LoadRun(run_a);
+  c.b = LoadRun(run_b);
+  std::unique_ptr<Cache> cache_a, cache_b;
+  if (c.a.cache_root) cache_a = std::make_unique<Cache>(*c.a.cache_root, log);
+  if (c.b.cache_root && c.b.cache_root != c.a.cache_root) cache_b = std::make_unique<Cache>(*c.b.cache_root, log);
+  const Cache* ca = cache_a.get();
+  const Cache* cb = cache_b ? cache_b.get() : (c.b.cache_root ? ca : nullptr);
+
+  const nlohmann::json& ma = c.a.manifest;
+  const nlohmann::json& mb = c.b.manifest;
+  const nlohmann::json sess_a = ma.value("session", nlohmann::json::object());
+  const nlohmann::json sess_b = mb.value("session", nlohmann::json::object());
+  c.run_rows.push_back({"run", c.a.name, c.b.name, ""});
+  c.run_rows.push_back({"session", Text(sess_a, "path"), Text(sess_b, "path"),
+                        Text(sess_a, "path") == Text(sess_b, "path") ? "" : "different session folders"});
+  c.run_rows.push_back(NumberRow("frames used", ma.value("frames_used", 0.0), mb.value("frames_used", 0.0), 0));
+  c.run_rows.push_back(NumberRow("total time", ma.value("seconds", 0.0), mb.value("seconds", 0.0), 2, " s"));
+  c.run_rows.push_back({"recon version", Text(ma, "recon_version"), Text(mb, "recon_version"), ""});
+  for (const OptionChange& o : DiffOptionMaps(FlattenConfig(ma.value("config", nlohmann::json::object())),
+                                              FlattenConfig(mb.value("config", nlohmann::json::object()))))
+    c.config_diff.push_back({o.key, o.a, o.b, ""});
+
+  std::map<std::string, std::string> key_owner;
+  for (const RunInfo* r : {&c.a, &c.b})
+    for (const std::string& name : StageNamesOf(*r))
+      for (const auto& [label, key] : StageItems(FindStage(*r, name))) key_owner.emplace(key, name);
+
+  std::vector<std::string> order = MergeStageOrder(StageNamesOf(c.a), StageNamesOf(c.b));
+  // The export hook: its files are compared even before run.json lists an export stage.
+  const bool export_files = HasExportFiles(c.a) && HasExportFiles(c.b);
+  if (export_files && std::find(order.begin(), order.end(), "export") == order.end()) order.push_back("export");
+
+  const std::map<std::string, StageComparator> comparators = StageComparators();
+  for (const std::string& name : order) {
+    const nlohmann::json& sa = FindStage(c.a, name);
+    const nlohmann::json& sb = FindStage(c.b, name);
+    StageComparison s = BaseComparison(name, sa, sb);
+    if (!sa.is_object() && !sb.is_object()) s.status = "no stage record";
+    if (!s.identical() && s.status != "no stage record" && !c.divergence)
+      c.divergence = Explain(c, s, ca, cb, key_owner);
+    const auto comparator = comparators.find(name);
+    const bool both = sa.is_object() && sb.is_object();
+    if (comparator != comparators.end() && (both || s.status == "no stage record")) {
+      const StageInputs in{c.a, c.b, sa, sb, ca, cb, options, log};
+      comparator->second(in, &s);
+    } else if (comparator == comparators.end()) {
+      s.notes.push_back("no comparator for this stage: compared by keys and timings only");
+    }
+    c.stages.push_back(std::move(s));
+  }
+  return c;
+}
+
+nlohmann::json ComparisonToJson(const Comparison& c) {
+  auto rows = [](const std::vector<CompareRow>& list) {
+    nlohmann::json out = nlohmann::json::array();
+    for (const CompareRow& r : list) out.push_back({{"label", r.label}, {"a", r.a}, {"b", r.b}, {"note", r.note}});
+    return out;
+  };
+  auto run = [](const RunInfo& r) {
+    return nlohmann::json{{"dir", r.dir.string()},
+                          {"name", r.name},
+                          {"session", r.manifest.value("session", nlohmann::json::object()).value("path", "")},
+                          {"status", r.manifest.value("status", "")},
+                          {"seconds", r.manifest.value("seconds", 0.0)}};
+  };
+  nlohmann::json j = {{"a", run(c.a)},
+                      {"b", run(c.b)},
+                      {"identical", c.Identical()},
+                      {"different_stages", c.DifferentStages()},
+                      {"runs", rows(c.run_rows)},
+                      {"config_diff", rows(c.config_diff)},
+                      {"first_divergence", nullptr},
+                      {"stages", nlohmann::json::array()}};
+  if (c.divergence)
+    j["first_divergence"] = {{"stage", c.divergence->stage},
+                             {"item", c.divergence->item},
+                             {"reasons", c.divergence->reasons},
+                             {"detail", c.divergence->detail}};
+  for (const StageComparison& s : c.stages)
+    j["stages"].push_back({{"name", s.name},
+                           {"status", s.status},
+                           {"items_a", s.items_a},
+                           {"items_b", s.items_b},
+                           {"differing_items", s.differing_items},
+                           {"digest_a", s.digest_a},
+                           {"digest_b", s.digest_b},
+                           {"seconds_a", s.seconds_a},
+                           {"seconds_b", s.seconds_b},
+                           {"time_ratio", s.TimeRatio()},
+                           {"rows", rows(s.rows)},
+                           {"notes", s.notes},
+                           {"values", s.values}});
+  const double ta = c.a.manifest.value("seconds", 0.0), tb = c.b.manifest.value("seconds", 0.0);
+  j["timings"] = {{"seconds_a", ta}, {"seconds_b", tb}, {"time_ratio", ta > 0 ? tb / ta : 0.0}};
+  return j;
+}
+
+}  // namespace recon

@@ -1,0 +1,52 @@
+// Geometry measures of the export comparison: mesh vertices from glTF files, nearest-neighbour
+// (Chamfer) distances between vertex sets, and the overlap of two OctoMaps' occupied voxels.
+// tinygltf and OctoMap stay inside geometry_compare.cc.
+#pragma once
+
+#include <Eigen/Core>
+#include <cstddef>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace recon {
+
+// The vertices and triangle count of every mesh primitive of a glTF file (positions as stored, in
+// the file's frame; node transforms are not applied: recon writes none).
+struct MeshVertices {
+  std::vector<Eigen::Vector3f> vertices;
+  size_t triangles = 0;
+};
+
+// Reads a .glb (or .gltf) file; false with a reason when it cannot.
+bool LoadGltfVertices(const std::filesystem::path& file, MeshVertices* mesh, std::string* error);
+
+// Distances from every point of `from` to its nearest point of `to`.
+struct DistanceStats {
+  size_t count = 0;
+  double mean = 0, p95 = 0, max = 0;  // m
+};
+// Nearest neighbours through a kd-tree over `to`; `max_points` > 0 samples `from` evenly first.
+// Empty `to` gives count 0.
+DistanceStats NearestDistances(const std::vector<Eigen::Vector3f>& from, const std::vector<Eigen::Vector3f>& to,
+                               size_t max_points = 0);
+
+// Occupied voxels of an OctoMap (.bt): the centres of its occupied leaves at the finest
+// resolution (pruned leaves expanded).
+struct OccupiedVoxels {
+  double resolution = 0;  // m
+  std::vector<Eigen::Vector3d> centres;
+};
+// Reads a .bt file; false with a reason when it cannot (or it expands to more than `max_voxels`).
+bool LoadOccupiedVoxels(const std::filesystem::path& file, OccupiedVoxels* voxels, std::string* error,
+                        size_t max_voxels = 50'000'000);
+
+// Intersection over union of two voxel sets, both quantised to the coarser of their resolutions.
+struct VoxelOverlap {
+  double resolution = 0;  // m, the grid compared on
+  size_t occupied_a = 0, occupied_b = 0, both = 0;
+  double Iou() const;
+};
+VoxelOverlap CompareOccupancy(const OccupiedVoxels& a, const OccupiedVoxels& b);
+
+}  // namespace recon

@@ -1,0 +1,361 @@
+#include "pipeline/run/batch.h"
+
+#include <fcntl.h>
+#include <fmt/format.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <chrono>
+#include <cstring>
+#include <set>
+#include <thread>
+
+#include "pipeline/core/error.h"
+#include "pipeline/core/fs.h"
+#include "pipeline/run/pipeline_config.h"
+
+extern char** environ;  // the process environment, passed on to the children
+
+namespace recon {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double SecondsSince(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+// Starts `args` with stdout and stderr going to `log_file` and stdin from /dev/null.
+pid_t Spawn(const std::vector<std::string>& args, const fs::path& log_file) {
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_addopen(&actions, 0, "/dev/null", O_RDONLY, 0);
+  posix_spawn_file_actions_addopen(&actions, 1, log_file.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  posix_spawn_file_actions_adddup2(&actions, 1, 2);
+  std::vector<char*> argv;
+  for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(nullptr);
+  pid_t pid = -1;
+  const int rc = ::posix_spawn(&pid, args[0].c_str(), &actions, nullptr, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  if (rc != 0) throw IoError(fmt::format("{}: cannot start a child process: {}", args[0], std::strerror(rc)));
+  return pid;
+}
+
+// The child's error line: its last "recon: error: ..." line, else its last line.
+std::string ErrorLine(const fs::path& log_file) {
+  const std::string text = TryReadFile(log_file).value_or("");
+  std::string last, error;
+  size_t start = 0;
+  while (start < text.size()) {
+    size_t end = text.find('\n', start);
+    if (end == std::string::npos) end = text.size();
+    const std::string line = text.substr(start, end - start);
+    if (!line.empty()) last = line;
+    constexpr const char* kPrefix = "recon: error: ";
+    if (line.rfind(kPrefix, 0) == 0) error = line.substr(std::strlen(kPrefix));
+    start = end + 1;
+  }
+  return error.empty() ? last : error;
+}
+
+// Frames and ATE from the run.json a successful child wrote; false when it is unreadable.
+bool ReadRunOutcome(const fs::path& run_dir, SessionResult* r) {
+  const auto text = TryReadFile(run_dir / "run.json");
+  if (!text) return false;
+  const nlohmann::json m = nlohmann::json::parse(*text, nullptr, false);
+  if (m.is_discarded() || !m.is_object()) return false;
+  if (m.contains("frames_used") && m["frames_used"].is_number_integer()) r->frames = m["frames_used"].get<int>();
+  if (m.contains("metrics") && m["metrics"].is_object() && m["metrics"].contains("ate_m") &&
+      m["metrics"]["ate_m"].is_object() && m["metrics"]["ate_m"].contains("rmse") &&
+      m["metrics"]["ate_m"]["rmse"].is_number())
+    r->ate_rmse_m = m["metrics"]["ate_m"]["rmse"].get<double>();
+  return true;
+}
+
+std::string CsvField(const std::string& s) {
+  if (s.find_first_of(",\"\n\r") == std::string::npos) return s;
+  std::string out = "\"";
+  for (char c : s) out += c == '"' ? std::string("\"\"") : std::string(1, c);
+  return out + "\"";
+}
+
+std::string HtmlEscape(const std::string& s) {
+  std::string out;
+  for (char c : s) {
+    if (c == '&')
+      out += "&amp;";
+    else if (c == '<')
+      out += "&lt;";
+    else if (c == '>')
+      out += "&gt;";
+    else if (c == '"')
+      out += "&quot;";
+    else
+      out += c;
+  }
+  return out;
+}
+
+bool IsHidden(const fs::path& p) { return p.filename().string().rfind('.', 0) == 0; }
+
+std::vector<fs::path> SubFolders(const fs::path& dir, const fs::path& skip) {
+  std::vector<fs::path> out;
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(dir, ec)) {
+    if (!e.is_directory(ec) || IsHidden(e.path())) continue;
+    if (!skip.empty() && fs::weakly_canonical(e.path(), ec) == skip) continue;
+    out.push_back(e.path());
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+}  // namespace
+
+void BatchOptions::Check() const {
+  if (jobs < 1) throw UsageError(fmt::format("batch: --jobs must be at least 1 (got {})", jobs));
+  if (threads < 0) throw UsageError(fmt::format("batch: --threads must be >= 0 (got {})", threads));
+  if (executable.empty()) throw UsageError("batch: no recon executable to run the sessions with");
+}
+
+bool LooksLikeSession(const fs::path& dir) {
+  std::error_code ec;
+  auto file = [&](const char* n) { return fs::is_regular_file(dir / n, ec); };
+  auto folder = [&](const char* n) { return fs::is_directory(dir / n, ec); };
+  return file("rgb.txt") || file("depth.txt") ||
+         (folder("depth") && (folder("color") || folder("colour") || folder("image")));
+}
+
+std::vector<BatchSession> FindSessions(const fs::path& root, const fs::path& skip) {
+  std::error_code ec;
+  if (!fs::is_directory(root, ec)) throw InputError(root.string() + ": batch root folder does not exist");
+  const fs::path skip_canonical = skip.empty() ? fs::path() : fs::weakly_canonical(skip, ec);
+  std::vector<fs::path> found;
+  for (const fs::path& d : SubFolders(root, skip_canonical)) {
+    if (LooksLikeSession(d)) {
+      found.push_back(d);
+      continue;
+    }
+    for (const fs::path& e : SubFolders(d, skip_canonical))
+      if (LooksLikeSession(e)) found.push_back(e);
+  }
+  std::vector<BatchSession> out;
+  std::set<std::string> names;
+  for (const fs::path& p : found) {
+    BatchSession s;
+    s.path = p;
+    s.relative = fs::relative(p, root, ec).generic_string();
+    std::string name = s.relative;
+    for (size_t pos = 0; (pos = name.find('/', pos)) != std::string::npos; pos += 2) name.replace(pos, 1, "__");
+    s.run_name = name;
+    for (int k = 2; names.count(s.run_name); ++k) s.run_name = fmt::format("{}~{}", name, k);
+    names.insert(s.run_name);
+    out.push_back(s);
+  }
+  return out;
+}
+
+int BatchExitCode(const std::vector<SessionResult>& results) {
+  for (const SessionResult& r : results)
+    if (r.status == "failed") return r.exit_code > 0 ? r.exit_code : static_cast<int>(ExitCode::kInternal);
+  return 0;
+}
+
+BatchSummary RunBatch(const BatchOptions& options, Logger* log) {
+  options.Check();
+  PipelineConfig config;  // validated here so that a bad --config/--set fails once, before any run
+  LoadConfig(&config, options.config, options.sets);
+  BatchSummary summary;
+  summary.root = fs::absolute(options.root).lexically_normal();
+  summary.work = fs::absolute(options.work).lexically_normal();
+  const std::vector<BatchSession> sessions = FindSessions(summary.root, summary.work);
+  if (sessions.empty())
+    throw InputError(fmt::format(
+        "{}: no session folders one or two levels below (expected rgb.txt + depth.txt, or "
+        "color/ + depth/){}",
+        summary.root.string(), LooksLikeSession(summary.root) ? "; it is itself a session: use recon run" : ""));
+  const int jobs = std::min<int>(options.jobs, static_cast<int>(sessions.size()));
+  const int total_threads =
+      options.threads > 0 ? options.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  summary.jobs = jobs;
+  summary.threads_per_job = std::max(1, total_threads / jobs);
+  for (const BatchSession& s : sessions) {
+    SessionResult r;
+    r.session = s;
+    r.log_file = summary.work / "batch" / "logs" / (s.run_name + ".log");
+    summary.results.push_back(r);
+  }
+  CreateDirectories(summary.work / "batch" / "logs");
+  WriteBatchSummary(summary);
+  log->Info("batch: {} session(s) under {}; {} at a time, {} thread(s) each; work directory {}", sessions.size(),
+            summary.root.string(), jobs, summary.threads_per_job, summary.work.string());
+
+  struct Child {
+    size_t index;
+    pid_t pid;
+    Clock::time_point start;
+  };
+  const Clock::time_point batch_start = Clock::now();
+  Clock::time_point last_status = batch_start;
+  std::vector<Child> running;
+  size_t next = 0, done = 0, failed = 0;
+  auto finish = [&](const Child& c, int status) {
+    SessionResult& r = summary.results[c.index];
+    r.seconds = SecondsSince(c.start);
+    if (WIFEXITED(status)) {
+      r.exit_code = WEXITSTATUS(status);
+    } else {
+      r.exit_code = static_cast<int>(ExitCode::kInternal);
+      r.error = fmt::format("killed by signal {} ({})", WTERMSIG(status), strsignal(WTERMSIG(status)));
+    }
+    if (r.exit_code == 0 && !ReadRunOutcome(summary.work / "runs" / r.session.run_name, &r)) {
+      r.exit_code = static_cast<int>(ExitCode::kInternal);
+      r.error = "the run reported success but its run.json is unreadable";
+    }
+    r.status = r.exit_code == 0 ? "ok" : "failed";
+    if (r.status == "failed" && r.error.empty()) r.error = ErrorLine(r.log_file);
+    ++done;
+    failed += r.status == "failed";
+    const std::string progress =
+        fmt::format("batch [{}/{}{}]", done, sessions.size(), failed ? fmt::format(", {} failed", failed) : "");
+    if (r.status == "ok") {
+      log->Info("{} {}: ok, {} frames{}, {:.1f} s", progress, r.session.run_name, r.frames.value_or(0),
+                r.ate_rmse_m ? fmt::format(", ATE {:.4f} m", *r.ate_rmse_m) : "", r.seconds);
+    } else {
+      log->Warn("{} {}: FAILED (exit {}): {} (log: {})", progress, r.session.run_name, r.exit_code, r.error,
+                r.log_file.string());
+    }
+    WriteBatchSummary(summary);
+  };
+
+  while (next < sessions.size() || !running.empty()) {
+    while (running.size() < static_cast<size_t>(jobs) && next < sessions.size()) {
+      const SessionResult& r = summary.results[next];
+      std::vector<std::string> args = {options.executable.string(),
+                                       "run",
+                                       r.session.path.string(),
+                                       "--work",
+                                       summary.work.string(),
+                                       "--name",
+                                       r.session.run_name,
+                                       "--threads",
+                                       std::to_string(summary.threads_per_job)};
+      if (!options.config.empty()) args.insert(args.end(), {"--config", options.config.string()});
+      for (const std::string& s : options.sets) args.insert(args.end(), {"--set", s});
+      log->Info("batch: start {} ({}/{}): {}", r.session.run_name, next + 1, sessions.size(), r.session.path.string());
+      running.push_back({next, Spawn(args, r.log_file), Clock::now()});
+      summary.results[next].status = "running";
+      ++next;
+    }
+    bool reaped = false;
+    for (auto it = running.begin(); it != running.end();) {
+      int status = 0;
+      const pid_t rc = ::waitpid(it->pid, &status, WNOHANG);
+      if (rc == 0 || (rc < 0 && errno == EINTR)) {
+        ++it;
+        continue;
+      }
+      if (rc < 0) status = 1 << 8;  // lost track of the child (should not happen): count it as exit code 1
+      finish(*it, status);
+      it = running.erase(it);
+      reaped = true;
+    }
+    if (reaped) continue;
+    if (SecondsSince(last_status) >= 30 && !running.empty()) {
+      std::string list;
+      for (const Child& c : running)
+        list += fmt::format("{}{} ({:.0f} s)", list.empty() ? "" : ", ", summary.results[c.index].session.run_name,
+                            SecondsSince(c.start));
+      log->Info("batch: {}/{} done; running: {}", done, sessions.size(), list);
+      last_status = Clock::now();
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  summary.seconds = SecondsSince(batch_start);
+  summary.exit_code = BatchExitCode(summary.results);
+  WriteBatchSummary(summary);
+  log->Info("batch: {} ok, {} failed in {:.1f} s; summary in {}", done - failed, failed, summary.seconds,
+            (summary.work / "batch" / "summary.json").string());
+  return summary;
+}
+
+std::string BatchSummaryCsv(const BatchSummary& summary) {
+  std::string out = "session,run,frames,status,exit_code,ate_rmse_m,seconds,error,path\n";
+  for (const SessionResult& r : summary.results)
+    out += fmt::format("{},{},{},{},{},{},{:.3f},{},{}\n", CsvField(r.session.relative), CsvField(r.session.run_name),
+                       r.frames ? std::to_string(*r.frames) : "", r.status,
+                       r.exit_code >= 0 ? std::to_string(r.exit_code) : "",
+                       r.ate_rmse_m ? fmt::format("{:.6f}", *r.ate_rmse_m) : "", r.seconds, CsvField(r.error),
+                       CsvField(r.session.path.string()));
+  return out;
+}
+
+nlohmann::json BatchSummaryJson(const BatchSummary& summary) {
+  nlohmann::json sessions = nlohmann::json::array();
+  size_t ok = 0, failed = 0;
+  for (const SessionResult& r : summary.results) {
+    ok += r.status == "ok";
+    failed += r.status == "failed";
+    sessions.push_back({{"session", r.session.relative},
+                        {"run", r.session.run_name},
+                        {"path", r.session.path.string()},
+                        {"frames", r.frames ? nlohmann::json(*r.frames) : nlohmann::json()},
+                        {"status", r.status},
+                        {"exit_code", r.exit_code >= 0 ? nlohmann::json(r.exit_code) : nlohmann::json()},
+                        {"error", r.error},
+                        {"ate_rmse_m", r.ate_rmse_m ? nlohmann::json(*r.ate_rmse_m) : nlohmann::json()},
+                        {"seconds", r.seconds},
+                        {"log", "logs/" + r.session.run_name + ".log"},
+                        {"run_json", r.status == "ok" ? "../runs/" + r.session.run_name + "/run.json" : ""}});
+  }
+  return {{"root", summary.root.string()},
+          {"work", summary.work.string()},
+          {"jobs", summary.jobs},
+          {"threads_per_job", summary.threads_per_job},
+          {"seconds", summary.seconds},
+          {"sessions", sessions},
+          {"ok", ok},
+          {"failed", failed},
+          {"exit_code", BatchExitCode(summary.results)}};
+}
+
+std::string BatchIndexHtml(const BatchSummary& summary) {
+  std::string h =
+      "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>recon batch</title><style>\n"
+      "body { font: 14px/1.45 system-ui, sans-serif; margin: 2em auto; max-width: 1100px; color: #222; }\n"
+      "table { border-collapse: collapse; width: 100%; } th, td { border-bottom: 1px solid #ddd; padding: .25em .6em;"
+      " text-align: left; } th { background: #f4f4f4; } td.num { text-align: right; }\n"
+      ".ok { color: #205020; } .failed { color: #a02800; font-weight: bold; }\n</style></head><body>\n";
+  h += fmt::format("<h1>recon batch</h1>\n<p>{} &middot; work directory <code>{}</code> &middot; {:.1f} s</p>\n",
+                   HtmlEscape(summary.root.string()), HtmlEscape(summary.work.string()), summary.seconds);
+  h += "<table><tr><th>session</th><th>status</th><th>frames</th><th>ATE RMSE (m)</th><th>seconds</th>"
+       "<th>exit</th><th>links</th><th>error</th></tr>\n";
+  for (const SessionResult& r : summary.results) {
+    const fs::path run_dir = summary.work / "runs" / r.session.run_name;
+    std::string links;
+    if (r.status == "ok" && fs::exists(run_dir / "report.html"))
+      links += fmt::format("<a href=\"../runs/{}/report.html\">report</a> ", HtmlEscape(r.session.run_name));
+    if (r.status == "ok")
+      links += fmt::format("<a href=\"../runs/{}/run.json\">run.json</a> ", HtmlEscape(r.session.run_name));
+    links += fmt::format("<a href=\"logs/{}.log\">log</a>", HtmlEscape(r.session.run_name));
+    h += fmt::format(
+        "<tr><td>{}</td><td class=\"{}\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td>"
+        "<td class=\"num\">{:.1f}</td><td class=\"num\">{}</td><td>{}</td><td>{}</td></tr>\n",
+        HtmlEscape(r.session.relative), HtmlEscape(r.status), HtmlEscape(r.status),
+        r.frames ? std::to_string(*r.frames) : "", r.ate_rmse_m ? fmt::format("{:.4f}", *r.ate_rmse_m) : "", r.seconds,
+        r.exit_code >= 0 ? std::to_string(r.exit_code) : "", links, HtmlEscape(r.error));
+  }
+  return h + "</table>\n</body></html>\n";
+}
+
+void WriteBatchSummary(const BatchSummary& summary) {
+  const fs::path dir = summary.work / "batch";
+  CreateDirectories(dir);
+  WriteFileAtomic(dir / "summary.csv", BatchSummaryCsv(summary));
+  WriteFileAtomic(dir / "summary.json", BatchSummaryJson(summary).dump(1) + "\n");
+  WriteFileAtomic(dir / "index.html", BatchIndexHtml(summary));
+}
+
+}  // namespace recon

@@ -1,0 +1,87 @@
+// `recon batch ROOT`: every session folder under ROOT run with one shared cache, N at a time. Each
+// session runs as a child process (`recon run`), so that a crash in one cannot take the batch
+// down; the batch goes on past a failing session and writes a summary of all of them:
+//   WORK/batch/summary.csv, summary.json   session, frames, status + error line, exit code, ATE, seconds
+//   WORK/batch/index.html                  links to each run's report.html (if present) and run.json
+//   WORK/batch/logs/<run>.log              each child's output
+// The summary is rewritten (atomically) after every session, so a batch stopped midway leaves one.
+#pragma once
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "pipeline/core/log.h"
+
+namespace recon {
+
+// What `recon batch` was asked to do.
+struct BatchOptions {
+  std::filesystem::path root;                 // folder holding the sessions
+  std::filesystem::path work = "recon_work";  // shared work directory (cache/, runs/, batch/)
+  int jobs = 1;                               // sessions run at the same time
+  int threads = 0;                            // threads in all, split between the jobs (0 = one per core)
+  std::filesystem::path config;               // --config passed to every run (empty: none)
+  std::vector<std::string> sets;              // --set passed to every run
+  std::filesystem::path executable;           // the recon binary the children run
+
+  // Throws UsageError for jobs < 1, threads < 0 or no executable.
+  void Check() const;
+};
+
+// A session found under the root.
+struct BatchSession {
+  std::filesystem::path path;  // the session folder
+  std::string relative;        // its path relative to the root ("fr1/desk")
+  std::string run_name;        // WORK/runs/<run_name>: `relative` with '/' as "__"
+};
+
+// True when `dir` looks like a session: rgb.txt or depth.txt (TUM / ICL-NUIM layout), or depth/
+// beside color/, colour/ or image/ (Open3D / Redwood). A folder with only part of a layout counts,
+// so that `recon run` reports what is missing instead of the batch skipping it silently.
+bool LooksLikeSession(const std::filesystem::path& dir);
+
+// Sessions one or two levels below `root` (not descending into a session, skipping hidden folders
+// and `skip`), sorted by relative path. Throws InputError when `root` is not a folder.
+std::vector<BatchSession> FindSessions(const std::filesystem::path& root, const std::filesystem::path& skip = {});
+
+// The outcome of one session.
+struct SessionResult {
+  BatchSession session;
+  std::string status = "pending";    // pending | running | ok | failed
+  int exit_code = -1;                // the child's exit code (1 when it was killed by a signal)
+  std::string error;                 // the child's error line, for failed sessions
+  std::optional<int> frames;         // frames used (run.json)
+  std::optional<double> ate_rmse_m;  // ATE RMSE when the session has ground truth
+  double seconds = 0;                // wall time of the child
+  std::filesystem::path log_file;
+};
+
+// The whole batch.
+struct BatchSummary {
+  std::filesystem::path root;
+  std::filesystem::path work;
+  int jobs = 1;
+  int threads_per_job = 1;
+  std::vector<SessionResult> results;  // in FindSessions order
+  double seconds = 0;
+  int exit_code = 0;  // BatchExitCode(results)
+};
+
+// 0 when every session succeeded, else the exit code of the first failed session (in summary
+// order): 2 config, 3 bad input, 4 I/O, 1 internal error or crash.
+int BatchExitCode(const std::vector<SessionResult>& results);
+
+// Runs the batch (the config is validated first: a bad --config/--set fails before any session
+// runs, with ConfigError). Progress goes to `log`. Throws InputError when the root holds no session.
+BatchSummary RunBatch(const BatchOptions& options, Logger* log);
+
+// The summary formats, and writing all three (plus nothing else) to WORK/batch/. Throws IoError.
+std::string BatchSummaryCsv(const BatchSummary& summary);
+nlohmann::json BatchSummaryJson(const BatchSummary& summary);
+std::string BatchIndexHtml(const BatchSummary& summary);
+void WriteBatchSummary(const BatchSummary& summary);
+
+}  // namespace recon
