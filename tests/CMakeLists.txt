@@ -24,3 +24,4 @@ add_subdirectory(compare)
 recon_add_test(decode_test SOURCES decode/session_reader_test.cc decode/decode_stage_test.cc
   DEPS stage_decode stage_depth_filter opencv_imgcodecs)
 recon_add_test(run_test SOURCES run/pipeline_config_test.cc DEPS recon_pipeline yaml-cpp)
+add_subdirectory(report)

@@ -6,6 +6,8 @@
 #include <tiny_gltf.h>
 
 #include <algorithm>
+#include <fstream>
+#include <sstream>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -164,9 +166,31 @@ DistanceStats NearestDistances(const std::vector<Eigen::Vector3f>& from, const s
 
 bool LoadOccupiedVoxels(const std::filesystem::path& file, OccupiedVoxels* voxels, std::string* error,
                         size_t max_voxels) {
+  // The header is parsed here (OctoMap's readBinary prints "Reading binary octree type ..." on stderr):
+  // "# Octomap OcTree binary file", comment lines, then "id", "size", "res" and "data" lines.
   octomap::OcTree tree(0.1);
-  if (!std::filesystem::is_regular_file(file) || !tree.readBinary(file.string())) {
+  std::ifstream in(file, std::ios::binary);
+  std::string line;
+  bool header = in && std::getline(in, line) && line.rfind("# Octomap OcTree binary file", 0) == 0;
+  double res = 0;
+  while (header && std::getline(in, line) && line != "data") {
+    std::istringstream words(line);
+    std::string key;
+    words >> key;
+    if (key == "res") words >> res;
+    if (key == "id") {
+      std::string id;
+      words >> id;
+      header = id == "OcTree";
+    }
+  }
+  if (!header || line != "data" || !(res > 0)) {
     *error = "not a readable OctoMap binary (.bt) file";
+    return false;
+  }
+  tree.setResolution(res);
+  if (!tree.readBinaryData(in)) {
+    *error = "not a readable OctoMap binary (.bt) file (damaged data)";
     return false;
   }
   voxels->resolution = tree.getResolution();

@@ -261,10 +261,20 @@ RunData LoadRunData(const fs::path& run_dir, bool embed_mesh, size_t max_mesh_by
     }
   }
   d.has_groundtruth = !gt.empty();
-  for (const StampedPose& p : gt) d.groundtruth.push_back(p.world_from_cam.translation());
 
   const std::vector<StampedPose> est = ReadPoses(run_dir / "trajectory.txt", &d.notes);
   const std::vector<StampedPose> odo = ReadPoses(run_dir / "odometry.txt", &d.notes);
+  // Ground truth is plotted over the run's time span only (a dataset's groundtruth.txt often covers a
+  // whole recording of which the session is a part), with half a second either side.
+  double t_min = std::numeric_limits<double>::infinity(), t_max = -t_min;
+  for (const auto* poses : {&est, &odo})
+    for (const StampedPose& p : *poses) {
+      t_min = std::min(t_min, p.t);
+      t_max = std::max(t_max, p.t);
+    }
+  for (const StampedPose& p : gt)
+    if (!(t_min <= t_max) || (p.t >= t_min - 0.5 && p.t <= t_max + 0.5))
+      d.groundtruth.push_back(p.world_from_cam.translation());
   d.t0 = !est.empty() ? est.front().t : !odo.empty() ? odo.front().t : 0.0;
 
   std::optional<Alignment> est_alignment;

@@ -216,6 +216,20 @@ BatchSummary RunBatch(const BatchOptions& options, Logger* log) {
     }
     r.status = r.exit_code == 0 ? "ok" : "failed";
     if (r.status == "failed" && r.error.empty()) r.error = ErrorLine(r.log_file);
+    if (r.status == "ok") {
+      // The run's report.html for the index; a report that cannot be written is a warning only.
+      fs::path report_log = r.log_file;
+      report_log.replace_extension(".report.log");
+      const pid_t pid = Spawn({options.executable.string(), "report",
+                               (summary.work / "runs" / r.session.run_name).string()},
+                              report_log);
+      int report_status = 0;
+      while (::waitpid(pid, &report_status, 0) < 0 && errno == EINTR) {
+      }
+      if (!WIFEXITED(report_status) || WEXITSTATUS(report_status) != 0)
+        log->Warn("batch: {}: no report.html ({}; log: {})", r.session.run_name, ErrorLine(report_log),
+                  report_log.string());
+    }
     ++done;
     failed += r.status == "failed";
     const std::string progress =

@@ -9,3 +9,5 @@ recon_add_test(e2e_odometry_test SOURCES odometry_test.cc DEPS recon_e2e_support
 recon_add_test(e2e_registration_test SOURCES registration_stage_test.cc DEPS recon_e2e_support recon_core)
 recon_add_test(e2e_registration_3d_test SOURCES registration_3d_test.cc DEPS recon_e2e_support)
 recon_add_test(e2e_loop_closure_test SOURCES loop_closure_test.cc DEPS recon_e2e_support stage_optimisation_core recon_eval)
+recon_add_test(e2e_export_test SOURCES export_test.cc DEPS recon_e2e_support recon_synth)
+recon_add_test(e2e_batch_test SOURCES batch_test.cc DEPS recon_e2e_support)

@@ -14,9 +14,14 @@
 #include "stages/export/marching_cubes.h"
 #include "stages/export/mesh_cleanup.h"
 #include "stages/export/tsdf.h"
+#include "tests/support/mesh_distance.h"
 
 namespace recon {
 namespace {
+
+using test::DistanceStats;
+using test::Summarise;
+using test::TriangleGrid;
 
 struct Sphere {
   Eigen::Vector3d centre;
@@ -92,18 +97,6 @@ int BoundaryEdges(const Mesh& mesh) {
 
 bool SameMesh(const Mesh& a, const Mesh& b) {
   return a.vertices == b.vertices && a.normals == b.normals && a.colours == b.colours && a.triangles == b.triangles;
-}
-
-struct Stats {
-  double mean = 0, p95 = 0;
-};
-Stats Summarise(std::vector<double> d) {
-  Stats s;
-  if (d.empty()) return s;
-  for (double x : d) s.mean += x / d.size();
-  std::nth_element(d.begin(), d.begin() + d.size() * 95 / 100, d.end());
-  s.p95 = d[d.size() * 95 / 100];
-  return s;
 }
 
 const Sphere kBall{{0.013, -0.021, 0.007}, 0.3};  // off the voxel grid, across many 8 cm blocks
@@ -201,7 +194,7 @@ TEST(TsdfTest, SampleMatchesSphereDistanceNearTheSurface) {
     EXPECT_GT((sdf - sdf0) / offset, 1.0);
     EXPECT_LT((sdf - sdf0) / offset, 3.5);
   }
-  const Stats s = Summarise(at_surface);
+  const DistanceStats s = Summarise(at_surface);
   std::printf("Sample: |sdf| on the true surface mean %.2f mm, p95 %.2f mm\n", 1e3 * s.mean, 1e3 * s.p95);
   EXPECT_LT(s.mean, 0.002);
   EXPECT_LT(s.p95, 0.005);
@@ -304,67 +297,6 @@ const Room& TheRoom() {
   return room;
 }
 
-// Distance from p to triangle abc (Ericson, Real-Time Collision Detection, 5.1.5).
-double PointTriangleDistance(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b,
-                             const Eigen::Vector3d& c) {
-  const Eigen::Vector3d ab = b - a, ac = c - a, ap = p - a;
-  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
-  if (d1 <= 0 && d2 <= 0) return ap.norm();
-  const Eigen::Vector3d bp = p - b;
-  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
-  if (d3 >= 0 && d4 <= d3) return bp.norm();
-  const double vc = d1 * d4 - d3 * d2;
-  if (vc <= 0 && d1 >= 0 && d3 <= 0) return (p - (a + ab * (d1 / (d1 - d3)))).norm();
-  const Eigen::Vector3d cp = p - c;
-  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
-  if (d6 >= 0 && d5 <= d6) return cp.norm();
-  const double vb = d5 * d2 - d1 * d6;
-  if (vb <= 0 && d2 >= 0 && d6 <= 0) return (p - (a + ac * (d2 / (d2 - d6)))).norm();
-  const double va = d3 * d6 - d5 * d4;
-  if (va <= 0 && d4 - d3 >= 0 && d5 - d6 >= 0) return (p - (b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6))))).norm();
-  const double denom = 1 / (va + vb + vc);
-  return (p - (a + ab * (vb * denom) + ac * (vc * denom))).norm();
-}
-
-// Nearest-triangle queries through a hash grid of triangle centroids (cells of 2 cm, 5^3 searched:
-// exact up to ~2.8 cm, an upper bound beyond, capped at 10 cm).
-class TriangleGrid {
- public:
-  explicit TriangleGrid(const Mesh& mesh) : mesh_(mesh) {
-    for (size_t i = 0; i < mesh.triangles.size(); ++i) {
-      const Eigen::Vector3i& t = mesh.triangles[i];
-      cells_[Cell((mesh.vertices[t[0]] + mesh.vertices[t[1]] + mesh.vertices[t[2]]).cast<double>() / 3)].push_back(i);
-    }
-  }
-  double Distance(const Eigen::Vector3d& p) const {
-    double best = 0.1;
-    const Eigen::Vector3i c = (p / kCell).array().floor().cast<int>();
-    for (int dz = -2; dz <= 2; ++dz)
-      for (int dy = -2; dy <= 2; ++dy)
-        for (int dx = -2; dx <= 2; ++dx) {
-          const auto it = cells_.find(Key(c + Eigen::Vector3i(dx, dy, dz)));
-          if (it == cells_.end()) continue;
-          for (size_t i : it->second) {
-            const Eigen::Vector3i& t = mesh_.triangles[i];
-            best = std::min(best, PointTriangleDistance(p, mesh_.vertices[t[0]].cast<double>(),
-                                                        mesh_.vertices[t[1]].cast<double>(),
-                                                        mesh_.vertices[t[2]].cast<double>()));
-          }
-        }
-    return best;
-  }
-
- private:
-  static constexpr double kCell = 0.02;
-  static int64_t Key(const Eigen::Vector3i& c) {
-    return ((int64_t{c.x()} + 4096) << 26) | ((int64_t{c.y()} + 4096) << 13) | (int64_t{c.z()} + 4096);
-  }
-  static int64_t Cell(const Eigen::Vector3d& p) { return Key((p / kCell).array().floor().cast<int>()); }
-
-  const Mesh& mesh_;
-  std::unordered_map<int64_t, std::vector<size_t>> cells_;
-};
-
 // 80 frames stand for a 600-frame lap: each surface gets 80/600 of the evidence of the full session,
 // so the mesh's min_weight is scaled alike (the default, 1, leaves the walls beyond ~1.8 m unmeshed
 // here: each frame there weighs < 0.1). Salt-and-pepper outliers in free space leave small closed
@@ -393,7 +325,7 @@ TEST(TsdfRoomTest, ChamferDistanceToTheTrueSurface) {
           if (z >= o.min_depth && z <= o.max_depth) to_mesh.push_back(grid.Distance(f.world_from_cam * K.Backproject(u, v, z)));
         }
     }
-    const Stats a = Summarise(to_surface), b = Summarise(to_mesh);
+    const DistanceStats a = Summarise(to_surface), b = Summarise(to_mesh);
     std::printf("%s depth: %zu triangles; mesh->surface mean %.2f mm p95 %.2f mm; surface->mesh mean %.2f mm "
                 "p95 %.2f mm (%zu samples)\n", noisy ? "noisy" : "exact", mesh.size(), 1e3 * a.mean, 1e3 * a.p95,
                 1e3 * b.mean, 1e3 * b.p95, to_mesh.size());
