@@ -1,4 +1,4 @@
-// `recon batch` end to end: two sessions under one root, one of them broken. The batch goes on past
+// `recon batch` end to end: three sessions under one root, one of them broken. The batch goes on past
 // the broken one, writes the CSV / JSON summary and the HTML index (linking the good run's report),
 // and exits with the failed session's code.
 #include <gtest/gtest.h>
@@ -14,6 +14,7 @@ TEST(BatchTest, RunsEverySessionGoesOnPastAFailureAndSummarises) {
   std::filesystem::create_directories(root / "fr1");
   CopyTree(DeskSession(), root / "fr1" / "rgbd_dataset_freiburg1_desk");
   CopyTree(DeskSession(), root / "fr1" / "rgbd_dataset_freiburg1_desk_broken");
+  CopyTree(DeskSession(), root / "fr1" / "rgbd_dataset_freiburg1_desk_copy");  // the shared cache serves it
   std::filesystem::remove(root / "fr1" / "rgbd_dataset_freiburg1_desk_broken" / "depth.txt");
   const auto work = dir / "work";
   const CommandResult r = Recon({"batch", root.string(), "--work", work.string(), "--jobs", "2"});
@@ -21,9 +22,13 @@ TEST(BatchTest, RunsEverySessionGoesOnPastAFailureAndSummarises) {
   EXPECT_NE(r.err.find("fr1__rgbd_dataset_freiburg1_desk_broken"), std::string::npos) << r.err;
 
   const auto summary = nlohmann::json::parse(ReadFileOrDie(work / "batch" / "summary.json"));
-  ASSERT_EQ(summary["sessions"].size(), 2u) << summary.dump(1);
+  ASSERT_EQ(summary["sessions"].size(), 3u) << summary.dump(1);
   const auto& good = summary["sessions"][0];
   const auto& bad = summary["sessions"][1];
+  const auto& copy = summary["sessions"][2];
+  EXPECT_EQ(copy["session"], "fr1/rgbd_dataset_freiburg1_desk_copy");
+  EXPECT_EQ(copy["status"], "ok");
+  EXPECT_EQ(copy["frames"], 9);
   EXPECT_EQ(good["session"], "fr1/rgbd_dataset_freiburg1_desk");
   EXPECT_EQ(good["status"], "ok");
   EXPECT_EQ(good["frames"], 9);
@@ -36,13 +41,15 @@ TEST(BatchTest, RunsEverySessionGoesOnPastAFailureAndSummarises) {
   EXPECT_NE(bad["error"].get<std::string>().find("depth.txt"), std::string::npos) << bad.dump();
 
   const std::vector<std::string> csv = Lines(ReadFileOrDie(work / "batch" / "summary.csv"));
-  ASSERT_EQ(csv.size(), 3u);  // header + one line per session
-  EXPECT_NE(csv[1].find("fr1/rgbd_dataset_freiburg1_desk"), std::string::npos);
+  ASSERT_EQ(csv.size(), 4u);  // header + one line per session
+  EXPECT_NE(csv[1].find("fr1/rgbd_dataset_freiburg1_desk,"), std::string::npos);
   EXPECT_NE(csv[2].find("failed"), std::string::npos);
+  EXPECT_NE(csv[3].find(",ok,"), std::string::npos);
 
   EXPECT_TRUE(std::filesystem::exists(work / "runs" / "fr1__rgbd_dataset_freiburg1_desk" / "report.html"));
   const std::string index = ReadFileOrDie(work / "batch" / "index.html");
   EXPECT_NE(index.find("../runs/fr1__rgbd_dataset_freiburg1_desk/report.html"), std::string::npos);
+  EXPECT_NE(index.find("../runs/fr1__rgbd_dataset_freiburg1_desk_copy/report.html"), std::string::npos);
 }
 
 TEST(BatchTest, RootWithoutSessionsIsAnInputError) {

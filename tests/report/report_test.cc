@@ -3,6 +3,13 @@
 // pipeline/report/web/screenshot.mjs: no script errors, no request leaving the page, the 3D view ready.
 #include <gtest/gtest.h>
 
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include <algorithm>
+#include <array>
+#include <cstdio>
+#include <cstdlib>
 #include <regex>
 
 #include "tests/e2e/e2e_support.h"
@@ -56,8 +63,24 @@ TEST_F(ReportTest, OpensInHeadlessChromiumWithTheMeshShown) {
   EXPECT_TRUE(j["page_errors"].empty()) << j["page_errors"].dump();
   EXPECT_TRUE(j["external_requests"].empty()) << j["external_requests"].dump();
   EXPECT_EQ(j["viewer_status"], "ready");
-  ASSERT_TRUE(std::filesystem::exists(shot));
-  EXPECT_GT(std::filesystem::file_size(shot), 5000u);  // a rendered view, not a blank box
+  // A rendered view, not a blank box: more than 5% of the pixels differ from the most common grey
+  // (the background) by more than 8 levels. Measured: the viewer of an empty mesh (frame, tool bar,
+  // message) 3.8%; fr3/teddy's mesh, small in its view, 9.5%; this desk mesh 13.8%.
+  const cv::Mat image = cv::imread(shot.string(), cv::IMREAD_GRAYSCALE);
+  ASSERT_FALSE(image.empty()) << shot;
+  std::array<size_t, 256> histogram{};
+  for (int y = 0; y < image.rows; ++y)
+    for (int x = 0; x < image.cols; ++x) ++histogram[image.at<uint8_t>(y, x)];
+  const int background = static_cast<int>(std::max_element(histogram.begin(), histogram.end()) - histogram.begin());
+  size_t differing = 0;
+  for (int v = 0; v < 256; ++v)
+    if (std::abs(v - background) > 8) differing += histogram[static_cast<size_t>(v)];
+  const double fraction = static_cast<double>(differing) / static_cast<double>(image.total());
+  cv::Scalar mean, stddev;
+  cv::meanStdDev(image, mean, stddev);
+  std::printf("3D view screenshot %dx%d: background grey %d, %.1f%% of pixels differ; grey standard deviation %.1f\n",
+              image.cols, image.rows, background, 100 * fraction, stddev[0]);
+  EXPECT_GT(fraction, 0.05);
 }
 
 TEST_F(ReportTest, MissingRunFolderIsAnInputError) {
