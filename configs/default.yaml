@@ -205,7 +205,7 @@ gltf:
 octomap:
   resolution: 0.05                 # voxel edge at the finest level, m
   max_range: 4                     # longer measurements only clear free space to here, m
-  pixel_stride: 4                  # cast the rays of every n-th pixel in u and v
+  pixel_stride: 8                  # cast the rays of every n-th pixel in u and v
   prob_hit: 0.7                    # P(occupied) of a voxel holding an endpoint (> 0.5)
   prob_miss: 0.4                   # P(occupied) of a voxel a ray passes through (< 0.5)
   clamp_min: 0.1192                # lower clamping bound of the occupancy probability

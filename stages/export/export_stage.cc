@@ -106,6 +106,7 @@ void ExportStage::Run(const std::filesystem::path& out_dir) {
     kb.Value("artefact", artefact).Options(options).Input("frames", frames);
     return MakeKey(kb);
   };
+  auto section_start = std::chrono::steady_clock::now();
   auto write = [&](const char* artefact, const Artefact& a, bool hit) {
     CreateDirectories(out_dir);
     for (const auto& [name, bytes] : a.files) {
@@ -114,6 +115,10 @@ void ExportStage::Run(const std::filesystem::path& out_dir) {
     }
     artefacts[artefact] = a.meta;
     artefacts[artefact]["cache"] = hit ? "hit" : "computed";
+    // Wall time to compute or load the artefact (the mesh's includes its volume's) and write its files.
+    const auto now = std::chrono::steady_clock::now();
+    artefacts[artefact]["seconds"] = std::chrono::duration<double>(now - section_start).count();
+    section_start = now;
   };
 
   if (config_.export_options.mesh) {
@@ -167,6 +172,7 @@ void ExportStage::Run(const std::filesystem::path& out_dir) {
     }
   }
 
+  section_start = std::chrono::steady_clock::now();
   if (config_.export_options.octomap) {
     const StageKey key = key_of("octomap", CanonicalOf(config_.octomap) + "|" + CanonicalOf(config_.occupancy));
     stats.Add(key.digest, "octomap");
@@ -196,6 +202,7 @@ void ExportStage::Run(const std::filesystem::path& out_dir) {
     write("octomap", octo, hit);
   }
 
+  section_start = std::chrono::steady_clock::now();
   if (config_.export_options.cloud) {
     const StageKey key = key_of("cloud", CanonicalOf(config_.export_options) + "|" + CanonicalOf(config_.tsdf));
     stats.Add(key.digest, "cloud");

@@ -31,7 +31,8 @@ namespace recon {
 struct OctoMapOptions {
   double resolution = 0.05;   // voxel edge at the finest level, m
   double max_range = 4.0;     // m; a longer measurement only clears free space up to this range (no endpoint)
-  int pixel_stride = 4;       // cast the rays of every n-th pixel in u and in v (4: 160 x 120 rays at 640 x 480)
+  int pixel_stride = 8;       // cast the rays of every n-th pixel in u and in v (8: 80 x 60 rays at 640 x 480;
+                              // 8 px are 1.5 cm at 1 m, 4.5 cm at 3 m: still below the 5 cm voxel)
   double prob_hit = 0.7;      // P(occupied) of a voxel holding a ray's endpoint
   double prob_miss = 0.4;     // P(occupied) of a voxel a ray passes through
   double clamp_min = 0.1192;  // occupancy probabilities are clamped to [clamp_min, clamp_max]: a voxel

@@ -131,7 +131,7 @@ BENCHMARK(BM_MarchingCubes)->Arg(10)->Arg(20)->Unit(benchmark::kMillisecond)->Us
 
 // ---- OctoMap insertion (stage_export_writers) ----------------------------------------------------
 // BM_OctoMapInsert/<voxel mm>/<discretize>/<colour>: every loaded frame ray cast into a fresh map
-// (OctoMapOptions defaults otherwise: pixel_stride 4, i.e. 160 x 120 rays, max_range 4 m); counters
+// (OctoMapOptions defaults otherwise: pixel_stride 8, i.e. 80 x 60 rays, max_range 4 m); counters
 // ms_per_frame, and the map's nodes and occupied leaves at the end. /50/0/1 is the default setting.
 
 void BM_OctoMapInsert(benchmark::State& state) {
