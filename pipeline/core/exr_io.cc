@@ -43,6 +43,26 @@ class MemoryIStream : public Imf::IStream {
   uint64_t pos_ = 0;
 };
 
+// Write-only OStream into a std::string reserved up front (a std::ostringstream grows by doubling,
+// each step a reallocation, a copy and fresh pages to fault in, then copies once more in str()).
+class MemoryOStream : public Imf::OStream {
+ public:
+  explicit MemoryOStream(size_t expected) : Imf::OStream("<memory>") { bytes_.reserve(expected); }
+  void write(const char c[], int n) override {
+    const size_t end = pos_ + static_cast<size_t>(n);
+    if (end > bytes_.size()) bytes_.resize(end);
+    std::memcpy(bytes_.data() + pos_, c, static_cast<size_t>(n));
+    pos_ = end;
+  }
+  uint64_t tellp() override { return pos_; }
+  void seekp(uint64_t pos) override { pos_ = static_cast<size_t>(pos); }
+  std::string Take() { return std::move(bytes_); }
+
+ private:
+  std::string bytes_;
+  size_t pos_ = 0;
+};
+
 }  // namespace
 
 std::string EncodeDepthExr(const cv::Mat& depth, bool compress) {
@@ -53,7 +73,8 @@ std::string EncodeDepthExr(const cv::Mat& depth, bool compress) {
   // favours speed, so it stores depth uncompressed unless asked otherwise.
   header.compression() = compress ? Imf::ZIP_COMPRESSION : Imf::NO_COMPRESSION;
   header.channels().insert("Z", Imf::Channel(Imf::FLOAT));
-  Imf::StdOSStream stream;
+  // Uncompressed: the pixels, a line offset table and a header of well under 4 KiB.
+  MemoryOStream stream(data.total() * sizeof(float) + static_cast<size_t>(data.rows) * 8 + 4096);
   {
     Imf::OutputFile file(stream, header, 1);
     Imf::FrameBuffer fb;
@@ -62,7 +83,7 @@ std::string EncodeDepthExr(const cv::Mat& depth, bool compress) {
     file.setFrameBuffer(fb);
     file.writePixels(data.rows);
   }
-  return stream.str();
+  return stream.Take();
 }
 
 bool DecodeDepthExr(std::string_view bytes, cv::Mat* depth, std::string* error) {

@@ -1,6 +1,7 @@
 #include "pipeline/core/fs.h"
 
 #include <fcntl.h>
+#include <sys/stat.h>
 #include <signal.h>
 #include <unistd.h>
 
@@ -19,10 +20,15 @@ namespace recon {
 std::optional<std::string> TryReadFile(const fs::path& path) {
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) return std::nullopt;
-  std::string out;
-  char buf[1 << 16];
+  // Read straight into a string of the file's size (one allocation, no copy); past that size, a
+  // small buffer finds the end (or the part of a file that grew meanwhile).
+  struct stat st {};
+  std::string out(::fstat(fd, &st) == 0 && st.st_size > 0 ? static_cast<size_t>(st.st_size) : size_t{0}, '\0');
+  size_t done = 0;
+  char tail[1 << 16];
   for (;;) {
-    const ssize_t n = ::read(fd, buf, sizeof(buf));
+    const bool full = done == out.size();
+    const ssize_t n = full ? ::read(fd, tail, sizeof(tail)) : ::read(fd, out.data() + done, out.size() - done);
     if (n < 0) {
       if (errno == EINTR) continue;
       const int saved = errno;
@@ -31,9 +37,11 @@ std::optional<std::string> TryReadFile(const fs::path& path) {
       return std::nullopt;
     }
     if (n == 0) break;
-    out.append(buf, static_cast<size_t>(n));
+    if (full) out.append(tail, static_cast<size_t>(n));
+    done += static_cast<size_t>(n);
   }
   ::close(fd);
+  out.resize(done);
   return out;
 }
 

@@ -30,3 +30,9 @@ if(RECON_BUILD_BENCHMARKS)
   target_link_libraries(export_bench PRIVATE stage_export_writers)
 endif()
 # ---- end export_bench, OctoMap part ---------------------------------------------------------------
+# ---- io_bench: the cache's depth encoding and file reading (recon_core) --------------------------
+if(RECON_BUILD_BENCHMARKS)
+  add_executable(io_bench io_bench.cc)
+  target_compile_options(io_bench PRIVATE ${RECON_WARNINGS})
+  target_link_libraries(io_bench PRIVATE recon_core benchmark::benchmark)
+endif()

@@ -35,31 +35,6 @@ TEST(LoopClosureTest, CabinetLoopFromTheEndToTheStartIsFoundAndImprovesTheTrajec
   EXPECT_LT(optimised, odometry);
 }
 
-class SyntheticLoopTest : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() {
-    dir_ = new TempDir("recon-loop");
-    ASSERT_EQ(Recon({"synth", (dir_->path() / "loop").string(), "--frames", "301", "--seed", "5"}).exit_code, 0);
-    const CommandResult r =
-        Recon({"run", (dir_->path() / "loop").string(), "--work", (dir_->path() / "work").string(), "-q"});
-    ASSERT_EQ(r.exit_code, 0) << r.err;
-  }
-  static void TearDownTestSuite() { delete dir_; }
-  static std::filesystem::path RunDir() { return dir_->path() / "work" / "runs" / "loop"; }
-  static TempDir* dir_;
-};
-TempDir* SyntheticLoopTest::dir_ = nullptr;
-
-TEST_F(SyntheticLoopTest, OptimisedAteBelowTwoCentimetres) {
-  const auto run = nlohmann::json::parse(ReadFileOrDie(RunDir() / "run.json"));
-  const double optimised = run["metrics"]["ate_m"]["rmse"].get<double>();
-  std::printf("synthetic loop: ATE odometry %.4f m -> optimised %.4f m, %d loop edges\n",
-              run["metrics_odometry"]["ate_m"]["rmse"].get<double>(), optimised,
-              StageOf(run, "optimisation")["summary"]["loop_edges"].get<int>());
-  EXPECT_GT(StageOf(run, "optimisation")["summary"]["loop_edges"].get<int>(), 0);
-  EXPECT_LE(optimised, 0.02);
-}
-
 // ATE of the graph's nodes against the ground truth at the node times.
 double NodeAte(const PoseGraph& g, const std::vector<StampedPose>& gt) {
   std::vector<StampedPose> est;
@@ -69,9 +44,9 @@ double NodeAte(const PoseGraph& g, const std::vector<StampedPose>& gt) {
 
 // Wrong loops with high information, injected into the session's own graph (before optimisation):
 // the optimiser must keep the clean result and reject exactly the injected edges.
-TEST_F(SyntheticLoopTest, InjectedFalseLoopsAreRejected) {
-  const PoseGraph initial = ReadG2o(ReadFileOrDie(RunDir() / "pose_graph_initial.g2o"), "pose_graph_initial.g2o");
-  const auto gt = ReadTumTrajectory(dir_->path() / "loop" / "groundtruth.txt");
+void InjectedFalseLoopsAreRejected(const std::filesystem::path& run_dir, const std::filesystem::path& session) {
+  const PoseGraph initial = ReadG2o(ReadFileOrDie(run_dir / "pose_graph_initial.g2o"), "pose_graph_initial.g2o");
+  const auto gt = ReadTumTrajectory(session / "groundtruth.txt");
   ASSERT_GT(initial.nodes.size(), 20u);
   for (const std::string mode : {"switchable", "prune"}) {
     OptimiserOptions options;
@@ -113,13 +88,41 @@ TEST_F(SyntheticLoopTest, InjectedFalseLoopsAreRejected) {
       const double ate = NodeAte(g, gt);
       std::printf("%s, %d false loops: ATE %.4f m (clean %.4f m), precision %.3f, recall %.3f\n", mode.c_str(), injected,
                   ate, clean_ate, precision, recall);
-      RecordProperty(mode + "_" + std::to_string(injected) + "_precision", std::to_string(precision));
-      RecordProperty(mode + "_" + std::to_string(injected) + "_recall", std::to_string(recall));
+      ::testing::Test::RecordProperty(mode + "_" + std::to_string(injected) + "_precision", std::to_string(precision));
+      ::testing::Test::RecordProperty(mode + "_" + std::to_string(injected) + "_recall", std::to_string(recall));
       EXPECT_LE(ate, clean_ate * 1.2 + 1e-3) << mode << " " << injected;
       EXPECT_GE(recall, 0.95) << mode << " " << injected;
       EXPECT_GE(precision, 0.9) << mode << " " << injected;
     }
   }
+}
+
+class SyntheticLoopTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new TempDir("recon-loop");
+    ASSERT_EQ(Recon({"synth", (dir_->path() / "loop").string(), "--frames", "301", "--seed", "5"}).exit_code, 0);
+    const CommandResult r =
+        Recon({"run", (dir_->path() / "loop").string(), "--work", (dir_->path() / "work").string(), "-q"});
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+  }
+  static void TearDownTestSuite() { delete dir_; }
+  static std::filesystem::path RunDir() { return dir_->path() / "work" / "runs" / "loop"; }
+  static TempDir* dir_;
+};
+TempDir* SyntheticLoopTest::dir_ = nullptr;
+
+// One test, so that the 301-frame session is generated and run once (CTest starts a process per test).
+TEST_F(SyntheticLoopTest, OptimisedAteBelowTwoCentimetresAndInjectedFalseLoopsAreRejected) {
+  const auto run = nlohmann::json::parse(ReadFileOrDie(RunDir() / "run.json"));
+  const double optimised = run["metrics"]["ate_m"]["rmse"].get<double>();
+  std::printf("synthetic loop: ATE odometry %.4f m -> optimised %.4f m, %d loop edges\n",
+              run["metrics_odometry"]["ate_m"]["rmse"].get<double>(), optimised,
+              StageOf(run, "optimisation")["summary"]["loop_edges"].get<int>());
+  EXPECT_GT(StageOf(run, "optimisation")["summary"]["loop_edges"].get<int>(), 0);
+  EXPECT_LE(optimised, 0.02);
+  SCOPED_TRACE("false loops injected into the session's own graph");
+  InjectedFalseLoopsAreRejected(RunDir(), dir_->path() / "loop");
 }
 
 }  // namespace
