@@ -2,7 +2,10 @@
 
 #include <fmt/format.h>
 
+#include <tbb/parallel_invoke.h>
+
 #include <chrono>
+#include <memory>
 #include <unordered_map>
 
 #include "pipeline/core/fs.h"
@@ -106,6 +109,32 @@ void ExportStage::Run(const std::filesystem::path& out_dir) {
     kb.Value("artefact", artefact).Options(options).Input("frames", frames);
     return MakeKey(kb);
   };
+  const ExportOptions& eo = config_.export_options;
+  const StageKey tsdf_key = key_of("tsdf", CanonicalOf(config_.tsdf));
+  KeyBuilder mesh_kb(kName, kVersion);
+  mesh_kb.Value("artefact", "mesh")
+      .Options(CanonicalOf(config_.mesh) + "|" + CanonicalOf(config_.gltf))
+      .Input("tsdf", tsdf_key.digest);
+  const StageKey mesh_key = MakeKey(mesh_kb);
+  const StageKey octomap_key = key_of("octomap", CanonicalOf(config_.octomap) + "|" + CanonicalOf(config_.occupancy));
+  const StageKey cloud_key = key_of("cloud", CanonicalOf(eo) + "|" + CanonicalOf(config_.tsdf));
+
+  // One pass over the frames builds every artefact that is not cached (each frame's depth and colour
+  // loaded once, the builders fed side by side). Whether an entry is cached is judged from its
+  // manifest here; GetOrCompute below verifies it, and an entry found damaged then is rebuilt alone.
+  const bool forced = ctx_->Forced(kName);
+  auto cached = [&](const StageKey& key) {
+    std::error_code ec;
+    return !forced && std::filesystem::exists(ctx_->cache().EntryDir(kName, key.digest) / "manifest.json", ec);
+  };
+  std::unique_ptr<TsdfVolume> volume;
+  std::unique_ptr<OctoMapBuilder> octomap;
+  std::unique_ptr<CloudCells> cloud;
+  if (eo.mesh && !cached(mesh_key) && !cached(tsdf_key)) volume = std::make_unique<TsdfVolume>(config_.tsdf);
+  if (eo.octomap && !cached(octomap_key)) octomap = std::make_unique<OctoMapBuilder>(config_.octomap);
+  if (eo.cloud && !cached(cloud_key)) cloud = std::make_unique<CloudCells>();
+  if (volume || octomap || cloud) FuseFrames(K, volume.get(), octomap.get(), cloud.get());
+
   auto section_start = std::chrono::steady_clock::now();
   auto write = [&](const char* artefact, const Artefact& a, bool hit) {
     CreateDirectories(out_dir);
@@ -115,17 +144,15 @@ void ExportStage::Run(const std::filesystem::path& out_dir) {
     }
     artefacts[artefact] = a.meta;
     artefacts[artefact]["cache"] = hit ? "hit" : "computed";
-    // Wall time to compute or load the artefact (the mesh's includes its volume's) and write its files.
+    // Wall time to load or finish the artefact and write its files (the shared pass over the frames
+    // is reported as fuse_seconds).
     const auto now = std::chrono::steady_clock::now();
     artefacts[artefact]["seconds"] = std::chrono::duration<double>(now - section_start).count();
     section_start = now;
   };
+  const double fuse_seconds = std::chrono::duration<double>(section_start - start).count();
 
-  if (config_.export_options.mesh) {
-    const StageKey tsdf_key = key_of("tsdf", CanonicalOf(config_.tsdf));
-    KeyBuilder kb(kName, kVersion);
-    kb.Value("artefact", "mesh").Options(CanonicalOf(config_.mesh) + "|" + CanonicalOf(config_.gltf)).Input("tsdf", tsdf_key.digest);
-    const StageKey mesh_key = MakeKey(kb);
+  if (eo.mesh) {
     // Both keys always, so that the stage's keys and digest do not depend on what the cache held.
     stats.Add(tsdf_key.digest, "tsdf");
     stats.Add(mesh_key.digest, "mesh");
@@ -139,23 +166,25 @@ void ExportStage::Run(const std::filesystem::path& out_dir) {
           const Artefact tsdf = GetOrCompute<Artefact>(
               ctx_, kName, kVersion, tsdf_key,
               [&]() {
-                TsdfVolume volume(config_.tsdf);
-                Progress progress(&ctx_->log(), "export tsdf", frames_.size());
-                for (const Frame& f : frames_) {
-                  volume.Integrate(depth_->Depth(f.index), decode_->Colour(f.index), K, f.world_from_cam);
-                  progress.Tick();
+                if (!volume) {  // the mesh entry was damaged after all
+                  volume = std::make_unique<TsdfVolume>(config_.tsdf);
+                  FuseFrames(K, volume.get(), nullptr, nullptr);
                 }
                 Artefact a;
-                a.files["tsdf.bin"] = volume.Serialize();
-                a.meta = {{"blocks", volume.blocks()}, {"voxels_observed", volume.voxels_observed()}, {"frames", frames_.size()}};
+                a.files["tsdf.bin"] = volume->Serialize();
+                a.meta = {{"blocks", volume->blocks()}, {"voxels_observed", volume->voxels_observed()}, {"frames", frames_.size()}};
                 return a;
               },
               SaveArtefact, LoadArtefact, &stats, &tsdf_hit);
-          TsdfVolume volume(config_.tsdf);
-          std::string error;
-          if (!TsdfVolume::Deserialize(tsdf.files.at("tsdf.bin"), &volume, &error))
-            throw std::runtime_error("tsdf.bin: " + error);
-          const Mesh m = ExtractMesh(volume, config_.mesh);
+          TsdfVolume loaded(config_.tsdf);
+          const TsdfVolume* v = volume.get();
+          if (v == nullptr) {
+            std::string error;
+            if (!TsdfVolume::Deserialize(tsdf.files.at("tsdf.bin"), &loaded, &error))
+              throw std::runtime_error("tsdf.bin: " + error);
+            v = &loaded;
+          }
+          const Mesh m = ExtractMesh(*v, config_.mesh);
           Artefact a;
           a.files["mesh.glb"] = EncodeGlb(m, config_.gltf);
           a.files["mesh.ply"] = EncodeMeshPly(m);
@@ -163,79 +192,101 @@ void ExportStage::Run(const std::filesystem::path& out_dir) {
           return a;
         },
         SaveArtefact, LoadArtefact, &stats, &mesh_hit);
+    volume.reset();
     write("mesh", mesh, mesh_hit);
-    if (tsdf_used) artefacts["tsdf"] = {{"cache", tsdf_hit ? "hit" : "computed"}};
-    else {
+    if (tsdf_used) {
+      artefacts["tsdf"] = {{"cache", tsdf_hit ? "hit" : "computed"}};
+    } else {
       // The cached mesh stands for its volume: counted as a hit, not looked up.
       stats.Hit();
       artefacts["tsdf"] = {{"cache", "not needed"}};
     }
   }
 
-  section_start = std::chrono::steady_clock::now();
-  if (config_.export_options.octomap) {
-    const StageKey key = key_of("octomap", CanonicalOf(config_.octomap) + "|" + CanonicalOf(config_.occupancy));
-    stats.Add(key.digest, "octomap");
+  if (eo.octomap) {
+    stats.Add(octomap_key.digest, "octomap");
     bool hit = false;
     const Artefact octo = GetOrCompute<Artefact>(
-        ctx_, kName, kVersion, key,
+        ctx_, kName, kVersion, octomap_key,
         [&]() {
-          OctoMapBuilder builder(config_.octomap);
-          Progress progress(&ctx_->log(), "export octomap", frames_.size());
-          for (const Frame& f : frames_) {
-            builder.Insert(depth_->Depth(f.index), decode_->Colour(f.index), K, f.world_from_cam);
-            progress.Tick();
+          if (!octomap) {
+            octomap = std::make_unique<OctoMapBuilder>(config_.octomap);
+            FuseFrames(K, nullptr, octomap.get(), nullptr);
           }
           Artefact a;
-          a.files["map.bt"] = builder.EncodeBt();
-          a.files["map.ot"] = builder.EncodeOt();
-          const OccupancyGrid grid = MakeOccupancyGrid(builder, config_.occupancy);
+          a.files["map.bt"] = octomap->EncodeBt();
+          a.files["map.ot"] = octomap->EncodeOt();
+          const OccupancyGrid grid = MakeOccupancyGrid(*octomap, config_.occupancy);
           a.files["occupancy.png"] = EncodeOccupancyPng(grid);
           a.files["occupancy.yaml"] = OccupancyYaml("occupancy.png", grid.resolution,
                                                     Eigen::Vector3d(grid.origin.x(), grid.origin.y(), 0.0));
-          const OctoMapStats s = builder.Stats();
-          a.meta = {{"nodes", s.nodes}, {"leaves", s.leaves}, {"occupied_leaves", s.occupied_leaves},
+          const OctoMapStats st = octomap->Stats();
+          a.meta = {{"nodes", st.nodes}, {"leaves", st.leaves}, {"occupied_leaves", st.occupied_leaves},
                     {"resolution", config_.octomap.resolution}, {"grid", {grid.width(), grid.height()}}};
           return a;
         },
         SaveArtefact, LoadArtefact, &stats, &hit);
+    octomap.reset();
     write("octomap", octo, hit);
   }
 
-  section_start = std::chrono::steady_clock::now();
-  if (config_.export_options.cloud) {
-    const StageKey key = key_of("cloud", CanonicalOf(config_.export_options) + "|" + CanonicalOf(config_.tsdf));
-    stats.Add(key.digest, "cloud");
+  if (eo.cloud) {
+    stats.Add(cloud_key.digest, "cloud");
     bool hit = false;
-    const Artefact cloud = GetOrCompute<Artefact>(
-        ctx_, kName, kVersion, key,
+    const Artefact points = GetOrCompute<Artefact>(
+        ctx_, kName, kVersion, cloud_key,
         [&]() {
-          std::unordered_map<uint64_t, std::pair<Eigen::Vector3d, Eigen::Vector4d>> cells;
-          std::vector<uint64_t> order;  // first-seen order: deterministic, unlike the hash map's
-          for (const Frame& f : frames_)
-            AddFramePoints(depth_->Depth(f.index), decode_->Colour(f.index), K, f.world_from_cam,
-                           config_.export_options.cloud_pixel_stride, config_.export_options.cloud_voxel,
-                           config_.tsdf.max_depth, &cells, &order);
-          std::vector<Eigen::Vector3f> points;
+          if (!cloud) {
+            cloud = std::make_unique<CloudCells>();
+            FuseFrames(K, nullptr, nullptr, cloud.get());
+          }
+          std::vector<Eigen::Vector3f> xyz;
           std::vector<Eigen::Matrix<uint8_t, 3, 1>> colours;
-          for (uint64_t k : order) {
-            const auto& [sum, rgbn] = cells.at(k);
-            points.push_back((sum / rgbn.w()).cast<float>());
+          for (uint64_t k : cloud->order) {
+            const auto& [sum, rgbn] = cloud->cells.at(k);
+            xyz.push_back((sum / rgbn.w()).cast<float>());
             const Eigen::Vector3d c = rgbn.head<3>() / rgbn.w();
             colours.push_back(c.array().round().cast<uint8_t>());
           }
           Artefact a;
-          a.files["cloud.ply"] = EncodePly(points, colours, {});
-          a.meta = {{"points", points.size()}};
+          a.files["cloud.ply"] = EncodePly(xyz, colours, {});
+          a.meta = {{"points", xyz.size()}};
           return a;
         },
         SaveArtefact, LoadArtefact, &stats, &hit);
-    write("cloud", cloud, hit);
+    cloud.reset();
+    write("cloud", points, hit);
   }
   stats.Finish(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
-  StageStats& s = ctx_->Stats(kName);
+  StageStats& st = ctx_->Stats(kName);
   std::lock_guard<std::mutex> lock(ctx_->stats_mutex());
-  s.summary = {{"frames", frames_.size()}, {"artefacts", artefacts}};
+  st.summary = {{"frames", frames_.size()}, {"fuse_seconds", fuse_seconds}, {"artefacts", artefacts}};
+}
+
+void ExportStage::FuseFrames(const Intrinsics& K, TsdfVolume* volume, OctoMapBuilder* octomap, CloudCells* cloud) const {
+  std::string what;
+  for (const auto& [on, name] : {std::pair{volume != nullptr, "tsdf"}, std::pair{octomap != nullptr, "octomap"},
+                                 std::pair{cloud != nullptr, "cloud"}})
+    if (on) what += (what.empty() ? "" : "+") + std::string(name);
+  Progress progress(&ctx_->log(), "export " + what, frames_.size());
+  for (const Frame& f : frames_) {
+    const cv::Mat depth = depth_->Depth(f.index);
+    const cv::Mat colour = decode_->Colour(f.index);
+    // The builders are independent and each sees the frames in order: side by side, deterministic.
+    tbb::parallel_invoke(
+        [&] {
+          if (volume) volume->Integrate(depth, colour, K, f.world_from_cam);
+        },
+        [&] {
+          if (octomap) octomap->Insert(depth, colour, K, f.world_from_cam);
+        },
+        [&] {
+          if (cloud)
+            AddFramePoints(depth, colour, K, f.world_from_cam, config_.export_options.cloud_pixel_stride,
+                           config_.export_options.cloud_voxel, config_.tsdf.max_depth, &cloud->cells, &cloud->order);
+        });
+    progress.Tick();
+  }
 }
 
 }  // namespace recon

@@ -8,6 +8,7 @@
 
 #include <map>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 #include "pipeline/config/options.h"
@@ -67,6 +68,13 @@ class ExportStage {
     Eigen::Isometry3d world_from_cam;
   };
   std::string FramesText() const;  // the fused frames' keys and poses, for cache keys
+  // cloud.ply's points, averaged per voxel, in first-seen order (deterministic, unlike the map's).
+  struct CloudCells {
+    std::unordered_map<uint64_t, std::pair<Eigen::Vector3d, Eigen::Vector4d>> cells;  // sum xyz, sum rgb + count
+    std::vector<uint64_t> order;
+  };
+  // Feeds every frame, loaded once, to each non-null builder.
+  void FuseFrames(const Intrinsics& K, TsdfVolume* volume, OctoMapBuilder* octomap, CloudCells* cloud) const;
 
   RunContext* ctx_;
   const DecodeStage* decode_;
