@@ -1,6 +1,7 @@
 // recon: offline batch RGB-D(+IMU) reconstruction. Exit codes: 0 ok, 1 internal error, 2 usage or
 // config error, 3 bad input data, 4 I/O error.
 #include <CLI/CLI.hpp>
+#include <malloc.h>
 
 #include <exception>
 #include <map>
@@ -10,6 +11,13 @@
 #include "pipeline/core/log.h"
 
 int main(int argc, char** argv) {
+  // Frame-sized buffers (1-3 MB: images, cache files, EXR bytes) are allocated and freed for every
+  // item. glibc serves such sizes with a fresh mmap each time, so every use faults its pages in again
+  // and every free unmaps them; in this VM that was a third of a run's wall time (fr3/teddy, median of
+  // 3 interleaved runs: 22.4 s -> 15.1 s, system time 4.8 s -> 1.2 s, peak RSS +1.5%). Keeping them
+  // in the heap (below 64 MB) and not trimming it (below 256 MB of free top) reuses the pages.
+  mallopt(M_MMAP_THRESHOLD, 64 << 20);
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
   recon::Logger log;
   CLI::App app{"recon: offline batch RGB-D(+IMU) reconstruction with a content-addressed stage cache.\n"
                "Exit codes: 0 success, 1 internal error, 2 usage/config error, 3 bad input data, 4 I/O error."};

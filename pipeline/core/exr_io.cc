@@ -49,10 +49,14 @@ class MemoryOStream : public Imf::OStream {
  public:
   explicit MemoryOStream(size_t expected) : Imf::OStream("<memory>") { bytes_.reserve(expected); }
   void write(const char c[], int n) override {
-    const size_t end = pos_ + static_cast<size_t>(n);
-    if (end > bytes_.size()) bytes_.resize(end);
-    std::memcpy(bytes_.data() + pos_, c, static_cast<size_t>(n));
-    pos_ = end;
+    const size_t count = static_cast<size_t>(n);
+    if (pos_ == bytes_.size()) {
+      bytes_.append(c, count);  // the usual case: no zero-filling first
+    } else {                    // after a seekp back (the line offset table)
+      if (pos_ + count > bytes_.size()) bytes_.resize(pos_ + count);
+      std::memcpy(bytes_.data() + pos_, c, count);
+    }
+    pos_ += count;
   }
   uint64_t tellp() override { return pos_; }
   void seekp(uint64_t pos) override { pos_ = static_cast<size_t>(pos); }
