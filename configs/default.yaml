@@ -76,6 +76,7 @@ registration:
   prediction: auto                 # pose prediction: auto (imu if present, else motion) | imu | motion | none
   window_matching: true            # match within the predicted window (else brute force)
   second_neighbour: on_failure     # also register (i, i+2): on_failure | always | never
+  fusion: auto                     # auto (vote when the session has a gyro) | vote (2d, 3d, IMU trust vote) | none (vision only)
   broken_sigma_translation: 0.5    # m, std of a bridged (broken) edge's translation
   broken_sigma_rotation: 0.5       # rad, std of a bridged (broken) edge's rotation
   gravity_window: 1                # s of IMU data averaged for the initial gravity
@@ -130,6 +131,38 @@ icp:
   depth_weighting: true            # weight residuals by the inverse depth-noise variance
   effective_points: 200            # correspondences the information counts as independent, at most
 
+# registration, IMU: low-pass filter, time offset, noise model, velocity from vision.
+imu:
+  cutoff_hz: 20                    # Hz, -6 dB cutoff of the zero-phase low-pass; 0 = off
+  time_offset: 0                   # s, added to IMU timestamps (IMU -> camera clock)
+  gyro_density: 0.00017            # rad/s/sqrt(Hz), gyro white noise density
+  accel_density: 0.004             # m/s^2/sqrt(Hz), accelerometer white noise density
+  gyro_random_walk: 2e-05          # rad/s^2/sqrt(Hz), gyro bias random walk
+  accel_random_walk: 0.003         # m/s^3/sqrt(Hz), accelerometer bias random walk
+  velocity_span: 0.3               # s, baseline of the vision velocity at a frame
+  accel_bias_sigma: 0.05           # m/s^2 per axis, accelerometer bias allowed for (it is not estimated)
+  first_calibration: 0.5           # s of chain before the first calibration
+  recalibrate_every: 0.5           # s between calibrations, each over the last imu_calibration.window s
+
+# registration, IMU: gyro bias and gravity from the odometry, per window.
+imu_calibration:
+  window: 2.5                      # s, length of one calibration window (seed 002: 2-3 s)
+  min_pairs: 10                    # reliable frame pairs a window needs for an estimate
+  max_span: 1                      # s, longest chain of pairs in one gyro-bias residual
+  vo_rotation_sigma_deg: 0.05      # deg, VO rotation noise per pose
+  vo_position_sigma: 0.003         # m, VO position noise per pose
+  max_rotation_residual_deg: 1     # deg, gyro-bias residual beyond which a span is dropped and the fit redone
+  gravity_magnitude: 9.81          # m/s^2, |g| imposed on the estimate; 0 = keep the estimated norm
+
+# registration, fusion: the three-way trust vote of 2D, 3D and IMU per pair.
+vote:
+  agree_translation: 0.03          # m, translation difference of agreement
+  agree_rotation_deg: 2            # deg, rotation difference of agreement
+  mahalanobis_gate: 0              # chi^2 gate (6 dof) on the difference instead of the thresholds; 0 = thresholds
+  imu_gap_seconds: 1               # s, longest vision gap the IMU alone bridges
+  min_fitness_3d: 0.5              # 3D quality (fitness) a 3D fallback needs
+  min_quality_2d: 0.3              # 2D quality (inlier ratio) a 2D fallback needs
+
 # loop_closure: keyframes, candidates (buffer, bag of words, proximity), verification.
 loop_closure:
   enabled: true                    # look for loop closures
@@ -167,6 +200,7 @@ optimisation:
   prune_rounds: 3                  # prune-and-re-optimise rounds, at most
   max_iterations: 100              # Levenberg-Marquardt iterations per solve, at most
   function_tolerance: 1e-08        # relative cost change that ends a solve
+  imu_factors: false               # add preintegrated IMU edges between keyframes (sessions the registration fused with a gyro)
   threads: 0                       # threads; 0: hardware concurrency
 
 # export: which maps to write, from which frames.

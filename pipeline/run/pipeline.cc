@@ -121,15 +121,16 @@ void EvaluateOdometry(const SessionInfo& session, const std::vector<StampedPose>
 }
 
 // Relative-pose accuracy of the registered pairs, for the selected estimate and, where the edge
-// carries them, its 2d and 3d sub-estimates: within 5 cm and 3 degrees, and the RMSE.
+// carries them, its 2d, 3d and imu sub-estimates and the vote's result: within 5 cm and 3 degrees, and the RMSE.
 nlohmann::json EvaluatePairs(const std::vector<StampedPose>& gt, const std::vector<Edge>& edges, const EvalOptions& o) {
   std::map<std::string, std::vector<RelativePose>> by;
   for (const Edge& e : edges) {
     by["selected"].push_back({e.t_i, e.t_j, e.ok, e.T_i_j});
-    for (const char* sub : {"2d", "3d"})
+    for (const char* sub : {"2d", "3d", "imu", "vote"})
       if (e.diagnostics.contains(sub) && e.diagnostics[sub].is_object()) {
         const auto& d = e.diagnostics[sub];
-        by[sub].push_back({e.t_i, e.t_j, d.value("ok", false), IsometryFromJson(d.at("T_i_j"))});
+        const bool ok = d.value("ok", false) && d.contains("T_i_j");
+        by[sub].push_back({e.t_i, e.t_j, ok, ok ? IsometryFromJson(d.at("T_i_j")) : Eigen::Isometry3d::Identity()});
       }
   }
   nlohmann::json out = {{"tolerance_m", o.pair_tolerance_m}, {"tolerance_deg", o.pair_tolerance_deg}};
@@ -170,7 +171,7 @@ nlohmann::json StageSections() {
           {"depth_filter", {"depth_filter"}},
           {"features", {"features"}},
           {"features_3d", {"cloud"}},
-          {"registration", {"registration", "matching", "ransac", "global", "icp"}},
+          {"registration", {"registration", "matching", "ransac", "global", "icp", "imu", "imu_calibration", "vote"}},
           {"vocabulary", {"vocabulary"}},
           {"loop_closure", {"loop_closure", "registration", "matching", "ransac", "global", "icp"}},
           {"optimisation", {"optimisation"}},
@@ -256,7 +257,7 @@ RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const Co
     clouds.Run();
     if (stop_after("features") || stop_after("features_3d")) return finish_ok();
     RegistrationStage registration(&ctx, session, features, clouds, cfg.registration, cfg.matching, cfg.ransac,
-                                   cfg.global, cfg.icp);
+                                   cfg.global, cfg.icp, cfg.fusion);
     registration.Run();
     WriteTrajectoryOutputs(result.run_dir, registration.Trajectory(), registration.edges(), &m);
     if (stop_after("registration")) {

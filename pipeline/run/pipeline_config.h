@@ -40,6 +40,7 @@ struct PipelineConfig {
   OrbOptions features;
   CloudOptions cloud;
   RegistrationOptions registration;
+  FusionConfig fusion;  // sections imu, imu_calibration, vote
   MatchOptions matching;
   RansacOptions ransac;
   GlobalOptions global;

@@ -64,6 +64,8 @@ void OptimisationStage::BuildGraph() {
   }
   // Odometry between consecutive keyframes: the chain edges ending in (a, b].
   const auto& chain = registration_->odometry();
+  const auto& imu_steps = registration_->imu_steps();
+  const bool imu_factors = options_.imu_factors && !imu_steps.empty();
   size_t c = 0;
   for (size_t n = 1; n < kfs.size(); ++n) {
     const int a = static_cast<int>(kfs[n - 1]), b = static_cast<int>(kfs[n]);
@@ -88,6 +90,34 @@ void OptimisationStage::BuildGraph() {
     e.T_i_j = odometry_[position.at(a)].world_from_cam.inverse() * odometry_[position.at(b)].world_from_cam;
     e.information = ComposeInformation(steps, infos);
     initial_.edges.push_back(e);
+    // The IMU's own estimate of the span, from its per-step preintegrations (a broken span is already
+    // bridged by the IMU, so it gets none).
+    if (imu_factors && !broken) {
+      std::vector<Eigen::Isometry3d> imu_chain;
+      std::vector<Information6> imu_infos;
+      for (size_t k = position.at(a) + 1; k <= position.at(b) && k - 1 < imu_steps.size(); ++k) {
+        if (!imu_steps[k - 1].ok) break;
+        imu_chain.push_back(imu_steps[k - 1].T_i_j);
+        imu_infos.push_back(imu_steps[k - 1].information);
+      }
+      if (!imu_chain.empty() && imu_chain.size() == position.at(b) - position.at(a)) {
+        PoseGraphEdge m;
+        m.i = a;
+        m.j = b;
+        m.type = "imu";
+        m.T_i_j = Eigen::Isometry3d::Identity();
+        for (const Eigen::Isometry3d& T : imu_chain) m.T_i_j = m.T_i_j * T;
+        // Rotation only (the marginal of the composed information): the IMU's translation rests on
+        // velocities taken from the vision poses, so it is not a measurement independent of the
+        // odometry edges; the gyro's rotation is.
+        const Information6 full = ComposeInformation(imu_chain, imu_infos);
+        m.information.setZero();
+        m.information.bottomRightCorner<3, 3>() =
+            full.bottomRightCorner<3, 3>() -
+            full.bottomLeftCorner<3, 3>() * full.topLeftCorner<3, 3>().ldlt().solve(full.topRightCorner<3, 3>());
+        initial_.edges.push_back(m);
+      }
+    }
   }
   for (const LoopRecord& loop : loops_->loops()) {
     PoseGraphEdge e;
@@ -142,11 +172,15 @@ void OptimisationStage::Run() {
   stats.Finish(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
   StageStats& s = ctx_->Stats(kName);
   std::lock_guard<std::mutex> lock(ctx_->stats_mutex());
-  size_t loops = 0;
-  for (const PoseGraphEdge& e : initial_.edges) loops += e.type == "loop";
+  size_t loops = 0, imu_edges = 0;
+  for (const PoseGraphEdge& e : initial_.edges) {
+    loops += e.type == "loop";
+    imu_edges += e.type == "imu";
+  }
   s.summary = {{"nodes", initial_.nodes.size()},
                {"edges", initial_.edges.size()},
                {"loop_edges", loops},
+               {"imu_edges", imu_edges},
                {"initial_cost", summary_.value("initial_cost", 0.0)},
                {"final_cost", summary_.value("final_cost", 0.0)},
                {"iterations", summary_.value("iterations", 0)},

@@ -29,6 +29,8 @@ void OptimiserOptions::Describe(OptionVisitor& v) {
   v.Field("prune_rounds", &prune_rounds, Range(1, 100).Doc("prune-and-re-optimise rounds, at most"));
   v.Field("max_iterations", &max_iterations, Range(1, 100000).Doc("Levenberg-Marquardt iterations per solve, at most"));
   v.Field("function_tolerance", &function_tolerance, Range(0, 1).Doc("relative cost change that ends a solve"));
+  v.Field("imu_factors", &imu_factors,
+          Any().Doc("add preintegrated IMU edges between keyframes (sessions the registration fused with a gyro)"));
   v.Field("threads", &threads, NotInKey(Range(0, 1024).Doc("threads; 0: hardware concurrency")));
 }
 

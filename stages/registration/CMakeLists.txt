@@ -13,6 +13,6 @@ target_include_directories(stage_registration_3d SYSTEM PRIVATE ${PCL_INCLUDE_DI
 target_compile_definitions(stage_registration_3d PRIVATE ${PCL_DEFINITIONS})
 
 recon_add_module(stage_registration
-  SOURCES registration_stage.cc register_2d.cc register_3d.cc
-  PUBLIC_DEPS stage_registration_core stage_registration_3d stage_features recon_run_core
+  SOURCES registration_stage.cc register_2d.cc register_3d.cc imu_odometry.cc pair_vote.cc
+  PUBLIC_DEPS stage_registration_core stage_registration_3d stage_features stage_imu recon_run_core
   PRIVATE_DEPS fmt::fmt)

@@ -16,8 +16,11 @@ constexpr size_t kMinCloudPoints = 10;
 }  // namespace
 
 nlohmann::json EdgeSummary(const Edge& e) {
-  return {{"ok", e.ok}, {"reason", e.reason}, {"method", e.method}, {"T_i_j", IsometryToJson(e.T_i_j)},
-          {"inliers", e.inliers}, {"rmse", e.rmse}, {"diagnostics", e.diagnostics}};
+  nlohmann::json info = nlohmann::json::array();
+  for (int r = 0; r < 6; ++r)
+    for (int c = 0; c < 6; ++c) info.push_back(e.information(r, c));
+  return {{"ok", e.ok},         {"reason", e.reason}, {"method", e.method},          {"T_i_j", IsometryToJson(e.T_i_j)},
+          {"information", info}, {"inliers", e.inliers}, {"rmse", e.rmse}, {"diagnostics", e.diagnostics}};
 }
 
 Register3DResult Register3D(const CloudFeatures& ci, const CloudFeatures& cj, const std::optional<PosePrediction>& init,

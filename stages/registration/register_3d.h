@@ -44,7 +44,7 @@ Edge FuseEstimates(const Edge& a, const Edge& b);
 Edge CombineEstimates(const Edge& e2d, const Edge& e3d, const CloudFeatures& ci, const CloudFeatures& cj,
                       const CombineOptions& options);
 
-// A compact JSON summary of an edge (ok, reason, T, inliers, rmse and key diagnostics).
+// A compact JSON summary of an edge (ok, reason, T, information, inliers, rmse and key diagnostics).
 nlohmann::json EdgeSummary(const Edge& e);
 
 }  // namespace recon

@@ -8,6 +8,7 @@
 #include "pipeline/core/error.h"
 #include "pipeline/run/cached_item.h"
 #include "stages/registration/imu_prediction.h"
+#include "stages/registration/pair_vote.h"
 
 namespace recon {
 namespace {
@@ -45,6 +46,9 @@ void RegistrationOptions::Describe(OptionVisitor& v) {
   v.Field("window_matching", &window_matching, Any().Doc("match within the predicted window (else brute force)"));
   v.Field("second_neighbour", &second_neighbour,
           OneOf({"on_failure", "always", "never"}).Doc("also register (i, i+2): on_failure | always | never"));
+  v.Field("fusion", &fusion,
+          OneOf({"auto", "vote", "none"})
+              .Doc("auto (vote when the session has a gyro) | vote (2d, 3d, IMU trust vote) | none (vision only)"));
   v.Field("broken_sigma_translation", &broken_sigma_translation,
           Range(1e-3, 100).Doc("m, std of a bridged (broken) edge's translation"));
   v.Field("broken_sigma_rotation", &broken_sigma_rotation,
@@ -62,14 +66,23 @@ void RegistrationOptions::Check() const {}
 RegistrationStage::RegistrationStage(RunContext* ctx, const SessionInfo& session, const FeaturesStage& features,
                                      const CloudStage& clouds, const RegistrationOptions& options,
                                      const MatchOptions& match, const RansacOptions& ransac,
-                                     const GlobalOptions& global, const IcpOptions& icp)
+                                     const GlobalOptions& global, const IcpOptions& icp, const FusionConfig& fusion)
     : ctx_(ctx), session_(&session), features_(&features), clouds_(&clouds), options_(options), match_(match),
-      ransac_(ransac), global_(global), icp_(icp) {
+      ransac_(ransac), global_(global), icp_(icp), fusion_(fusion) {
   canonical_ = CanonicalOf(options) + "|" + CanonicalOf(match) + "|" + CanonicalOf(ransac);
   if (Uses3d(options)) canonical_ += "|" + CanonicalOf(global) + "|" + CanonicalOf(icp);
   if (options.prediction == "imu" && session.imu.empty())
     throw ConfigError("registration.prediction is 'imu' but the session has no IMU data (" + session.dir.string() + ")");
   use_imu_ = !session.imu.empty() && (options.prediction == "imu" || options.prediction == "auto");
+  // Without a gyro (no IMU, or TUM's accelerometer only) the IMU gives no relative pose (preintegration.h):
+  // `vote` then votes 2D against 3D alone, and `auto` leaves such sessions to CombineEstimates (docs/imu.md).
+  fuse_ = options.fusion == "vote" || (options.fusion == "auto" && !session.imu.empty() && session.imu_has_gyro);
+  if (fuse_) {
+    fusion_.imu.Check();
+    fusion_.calibration.Check();
+    fusion_.vote.Check();
+  }
+  // The IMU options reach a pair's result only through its prediction, which is in the pair's key.
 }
 
 std::optional<PosePrediction> RegistrationStage::Predict(size_t from, size_t to) const {
@@ -155,27 +168,28 @@ Edge RegistrationStage::Pair(size_t a, size_t b, const std::optional<PosePredict
   return edge;
 }
 
-void RegistrationStage::Run() {
-  const auto start = std::chrono::steady_clock::now();
-  SequentialStats stats(ctx_, kName, kVersion);
+Edge RegistrationStage::Bridge(size_t k, const Edge& failed, const std::optional<PosePrediction>& prediction) const {
   const auto& frames = features_->frames();
-  const size_t n = frames.size();
-  poses_.assign(n, Eigen::Isometry3d::Identity());
-  velocities_.assign(n, Eigen::Vector3d::Zero());
-  edges_.clear();
-  odometry_.clear();
-  timings_ = nlohmann::json::array();
-  if (use_imu_)
-    gravity_ = EstimateGravityInCamera(session_->imu, session_->frames[frames[0]].t, options_.gravity_window,
-                                       session_->cam_from_imu);
-  Information6 broken_info = Information6::Zero();
-  broken_info.diagonal() << Eigen::Vector3d::Constant(1.0 / (options_.broken_sigma_translation *
-                                                             options_.broken_sigma_translation)),
-      Eigen::Vector3d::Constant(1.0 / (options_.broken_sigma_rotation * options_.broken_sigma_rotation));
-  size_t failed = 0, stepped = 0, bridged = 0;
-  for (size_t k = 1; k < n; ++k) {
+  Edge broken;
+  broken.i = static_cast<int>(frames[k - 1]);
+  broken.j = static_cast<int>(frames[k]);
+  broken.t_i = failed.t_i;
+  broken.t_j = failed.t_j;
+  broken.type = "broken";
+  broken.method = prediction ? prediction->source : "identity";
+  broken.ok = true;
+  broken.reason = "registration failed (" + failed.reason + "); bridged by the " +
+                  (prediction ? prediction->source + " prediction" : "identity (no prediction)");
+  broken.T_i_j = prediction ? prediction->T_i_j : Eigen::Isometry3d::Identity();
+  broken.information = broken_info_;
+  return broken;
+}
+
+void RegistrationStage::RunVisionOnly(SequentialStats* stats) {
+  const auto& frames = features_->frames();
+  for (size_t k = 1; k < frames.size(); ++k) {
     const auto prediction = Predict(k - 1, k);
-    Edge edge = Pair(k - 1, k, prediction, &stats);
+    Edge edge = Pair(k - 1, k, prediction, stats);
     edges_.push_back(edge);
     const bool try_second = k >= 2 && (options_.second_neighbour == "always" ||
                                        (options_.second_neighbour == "on_failure" && !edge.ok));
@@ -185,54 +199,176 @@ void RegistrationStage::Run() {
       std::optional<PosePrediction> p2;
       if (prediction)
         p2 = PosePrediction{poses_[k - 2].inverse() * poses_[k - 1] * prediction->T_i_j, prediction->source};
-      second = Pair(k - 2, k, p2, &stats);
+      second = Pair(k - 2, k, p2, stats);
       edges_.push_back(*second);
     }
     if (edge.ok) {
       poses_[k] = poses_[k - 1] * edge.T_i_j;
       odometry_.push_back(edge);
     } else {
-      ++failed;
+      ++failed_;
       if (second && second->ok) {
-        ++stepped;
+        ++stepped_;
         poses_[k] = poses_[k - 2] * second->T_i_j;
         odometry_.push_back(*second);
       } else {
-        ++bridged;
-        Edge broken;
-        broken.i = static_cast<int>(frames[k - 1]);
-        broken.j = static_cast<int>(frames[k]);
-        broken.t_i = edge.t_i;
-        broken.t_j = edge.t_j;
-        broken.type = "broken";
-        broken.method = prediction ? prediction->source : "identity";
-        broken.ok = true;
-        broken.reason = "registration failed (" + edge.reason + "); bridged by the " +
-                        (prediction ? prediction->source + " prediction" : "identity (no prediction)");
-        broken.T_i_j = prediction ? prediction->T_i_j : Eigen::Isometry3d::Identity();
-        broken.information = broken_info;
-        poses_[k] = poses_[k - 1] * broken.T_i_j;
-        odometry_.push_back(broken);
+        ++bridged_;
+        odometry_.push_back(Bridge(k, edge, prediction));
+        poses_[k] = poses_[k - 1] * odometry_.back().T_i_j;
       }
     }
+    // A chain bridged by IMU predictions multiplies T_i_j computed through an inverse that assumes an
+    // exact rotation: round-off off SO(3) then grows ~2x per frame (NaN poses after a 1.2 s blackout).
+    poses_[k].linear() = Eigen::Quaterniond(poses_[k].linear()).normalized().toRotationMatrix();
     const double dt = session_->frames[frames[k]].t - session_->frames[frames[k - 1]].t;
     velocities_[k] = (poses_[k].translation() - poses_[k - 1].translation()) / std::max(dt, 1e-6);
+  }
+}
+
+void RegistrationStage::RunFused(SequentialStats* stats) {
+  const auto& frames = features_->frames();
+  const auto time = [&](size_t k) { return session_->frames[frames[k]].t; };
+  imu_odometry_ = std::make_unique<ImuOdometry>(*session_, fusion_.imu, fusion_.calibration, gravity_);
+  imu_odometry_->AddFrame(time(0), poses_[0], poses_[0], false, ImuPairEstimate());
+  // The vision-only chain the IMU is calibrated against (bridged like the chain where vision failed).
+  std::vector<Eigen::Isometry3d, Eigen::aligned_allocator<Eigen::Isometry3d>> vision(frames.size(), poses_[0]);
+  double last_vision_t = time(0);
+  // The chain step from `edge` as decided: vision-based steps carry the vote's fused estimate.
+  const auto step_from = [](const Edge& edge, const PairDecision& d) {
+    Edge out = edge;
+    out.ok = true;
+    out.T_i_j = d.vote.T_i_j;
+    out.information = d.vote.information;
+    std::string used;
+    for (const std::string& u : d.vote.used) used += (used.empty() ? "" : "+") + u;
+    out.method = "vote:" + used;
+    return out;
+  };
+  for (size_t k = 1; k < frames.size(); ++k) {
+    const ImuPairEstimate imu = imu_odometry_->Relative(k - 1, time(k));
+    std::optional<PosePrediction> prediction =
+        imu.ok ? std::optional<PosePrediction>(PosePrediction{imu.T_i_j, "imu"}) : Predict(k - 1, k);
+    Edge edge = Pair(k - 1, k, prediction, stats);
+    const PairDecision decision = DecidePair(edge, imu, time(k) - last_vision_t, fusion_.vote);
+    RecordDecision(decision, imu, &edge);
+    ++vote_rules_[decision.vote.rule];
+    edges_.push_back(edge);
+    const bool try_second = k >= 2 && (options_.second_neighbour == "always" ||
+                                       (options_.second_neighbour == "on_failure" && !decision.uses_vision));
+    std::optional<Edge> second;
+    std::optional<PairDecision> second_decision;
+    ImuPairEstimate imu2;
+    if (try_second) {
+      imu2 = imu_odometry_->Relative(k - 2, time(k));
+      std::optional<PosePrediction> p2;
+      if (imu2.ok) p2 = PosePrediction{imu2.T_i_j, "imu"};
+      else if (prediction) p2 = PosePrediction{poses_[k - 2].inverse() * poses_[k - 1] * prediction->T_i_j, prediction->source};
+      second = Pair(k - 2, k, p2, stats);
+      second_decision = DecidePair(*second, imu2, time(k) - last_vision_t, fusion_.vote);
+      RecordDecision(*second_decision, imu2, &*second);
+      edges_.push_back(*second);
+    }
+    bool trusted = false;
+    const ImuPairEstimate* imu_used = &imu;
+    if (decision.uses_vision) {
+      odometry_.push_back(step_from(edge, decision));
+      poses_[k] = poses_[k - 1] * odometry_.back().T_i_j;
+      vision[k] = vision[k - 1] * decision.vision_T_i_j;
+      trusted = decision.trusted;
+      last_vision_t = time(k);
+    } else {
+      ++failed_;
+      if (second_decision && second_decision->uses_vision) {
+        ++stepped_;
+        odometry_.push_back(step_from(*second, *second_decision));
+        poses_[k] = poses_[k - 2] * odometry_.back().T_i_j;
+        vision[k] = vision[k - 2] * second_decision->vision_T_i_j;
+        imu_used = &imu2;
+        last_vision_t = time(k);
+      } else {
+        ++bridged_;
+        Edge broken = Bridge(k, edge, prediction);
+        if (imu.ok) {
+          broken.method = "imu";
+          broken.T_i_j = imu.T_i_j;
+          broken.information = imu.information;
+          broken.reason = fmt::format("vision not trusted (vote {}: {}); bridged by the IMU (preintegrated, with its "
+                                      "covariance)",
+                                      decision.vote.rule, decision.vote.reason);
+        }
+        broken.diagnostics["vote"] = edge.diagnostics["vote"];
+        odometry_.push_back(broken);
+        poses_[k] = poses_[k - 1] * broken.T_i_j;
+        vision[k] = vision[k - 1] * broken.T_i_j;
+      }
+    }
+    ImuStep step;
+    step.i = static_cast<int>(frames[k - 1]);
+    step.j = static_cast<int>(frames[k]);
+    step.ok = imu.ok;
+    step.T_i_j = imu.T_i_j;
+    step.information = imu.information;
+    imu_steps_.push_back(step);
+    // Products of many relative poses drift off SO(3) by round-off; keep the chain exactly rigid.
+    poses_[k].linear() = Eigen::Quaterniond(poses_[k].linear()).normalized().toRotationMatrix();
+    vision[k].linear() = Eigen::Quaterniond(vision[k].linear()).normalized().toRotationMatrix();
+    imu_odometry_->AddFrame(time(k), poses_[k], vision[k], trusted, *imu_used);
+    const double dt = time(k) - time(k - 1);
+    velocities_[k] = (poses_[k].translation() - poses_[k - 1].translation()) / std::max(dt, 1e-6);
+  }
+}
+
+void RegistrationStage::Run() {
+  const auto start = std::chrono::steady_clock::now();
+  SequentialStats stats(ctx_, kName, kVersion);
+  const auto& frames = features_->frames();
+  const size_t n = frames.size();
+  poses_.assign(n, Eigen::Isometry3d::Identity());
+  velocities_.assign(n, Eigen::Vector3d::Zero());
+  edges_.clear();
+  odometry_.clear();
+  imu_steps_.clear();
+  vote_rules_.clear();
+  failed_ = stepped_ = bridged_ = 0;
+  timings_ = nlohmann::json::array();
+  if (use_imu_ || fuse_)
+    gravity_ = EstimateGravityInCamera(session_->imu, session_->frames[frames[0]].t, options_.gravity_window,
+                                       session_->cam_from_imu);
+  broken_info_.setZero();
+  broken_info_.diagonal() << Eigen::Vector3d::Constant(1.0 / (options_.broken_sigma_translation *
+                                                              options_.broken_sigma_translation)),
+      Eigen::Vector3d::Constant(1.0 / (options_.broken_sigma_rotation * options_.broken_sigma_rotation));
+  if (n > 0) {
+    if (fuse_) RunFused(&stats);
+    else RunVisionOnly(&stats);
   }
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   stats.Finish(seconds);
   StageStats& s = ctx_->Stats(kName);
   std::lock_guard<std::mutex> lock(ctx_->stats_mutex());
-  s.failed = failed;
+  s.failed = failed_;
   s.summary = {{"pairs", edges_.size()},
-               {"consecutive_failed", failed},
-               {"stepped_over", stepped},
-               {"broken", bridged},
-               {"imu_prediction", use_imu_},
+               {"consecutive_failed", failed_},
+               {"stepped_over", stepped_},
+               {"broken", bridged_},
+               {"imu_prediction", use_imu_ || fuse_},
+               {"fusion", fuse_ ? "vote" : "none"},
                {"median_match_ms", Median(match_ms_)},
                {"median_ransac_ms", Median(ransac_ms_)},
                {"median_global_ms", Median(global_ms_)},
                {"median_icp_ms", Median(icp_ms_)},
                {"timings", timings_}};
+  if (fuse_) {
+    s.summary["vote_rules"] = vote_rules_;
+    nlohmann::json cal = nlohmann::json::array();
+    for (const ImuCalibration& c : imu_odometry_->calibrations())
+      cal.push_back({{"t_begin", c.t_begin}, {"t_end", c.t_end}, {"pairs", c.pairs}, {"gyro_ok", c.gyro_ok},
+                     {"gyro_bias", {c.gyro_bias.x(), c.gyro_bias.y(), c.gyro_bias.z()}},
+                     {"gravity_ok", c.gravity_ok},
+                     {"gravity_world", {c.gravity_world.x(), c.gravity_world.y(), c.gravity_world.z()}},
+                     {"gravity_norm_estimated", c.gravity_norm_estimated}, {"reason", c.reason}});
+    s.summary["imu_calibration"] = cal;
+  }
   for (const Edge& e : edges_)
     if (!e.ok) s.failures.push_back({static_cast<size_t>(e.j), fmt::format("pair {}-{}", e.i, e.j), e.reason});
 }

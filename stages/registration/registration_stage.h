@@ -1,9 +1,17 @@
-// The registration stage (2D odometry): consecutive frame pairs registered in order, each predicted
+// The registration stage (odometry): consecutive frame pairs registered in order, each predicted
 // from the IMU or the constant-velocity model of the pairs before it, and chained into a trajectory.
 // A pair's cache key holds its two feature keys, the options and the prediction it started from, so
 // a pair is recomputed exactly when something it depends on changed.
+//
+// With fusion (registration.fusion, seed 002's three-way system) each pair's 2D and 3D estimates and
+// the IMU's (ImuOdometry: preintegration from the chain's state, calibrated from the chain itself)
+// go through the trust vote (stages/imu/trust_vote.h); the chain follows the vote, and a pair that
+// vision cannot measure is bridged by a `broken` edge carrying the IMU's estimate and covariance.
+// The vote is not cached: it is cheap and depends on the chain, not only on the pair.
 #pragma once
 
+#include <map>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -15,6 +23,9 @@
 #include "stages/decode/session.h"
 #include "stages/features/features_stage.h"
 #include "stages/features/cloud_stage.h"
+#include "stages/imu/imu_calibration.h"
+#include "stages/imu/trust_vote.h"
+#include "stages/registration/imu_odometry.h"
 #include "stages/registration/register_2d.h"
 #include "stages/registration/register_3d.h"
 
@@ -27,6 +38,8 @@ struct RegistrationOptions {
   std::string prediction = "auto";             // auto (imu when the session has one, else motion) | imu | motion | none
   bool window_matching = true;                 // match within the predicted window when there is a prediction
   std::string second_neighbour = "on_failure";  // also register (i, i+2): on_failure | always | never
+  std::string fusion = "auto";                 // auto (vote when the session has a gyro) | vote | none: three-way
+                                               // trust vote of 2D, 3D and the preintegrated IMU per pair
   double broken_sigma_translation = 0.5;       // m, standard deviation given to a bridged (broken) edge
   double broken_sigma_rotation = 0.5;          // rad, standard deviation given to a bridged (broken) edge
   double gravity_window = 1.0;                 // s of IMU data averaged for the initial gravity direction
@@ -37,14 +50,31 @@ struct RegistrationOptions {
   void Check() const;
 };
 
+// The IMU's estimate of one chain step (frame k-1 to k), for IMU factors in the pose graph.
+struct ImuStep {
+  bool ok = false;
+  int i = -1, j = -1;                                        // session frame indices
+  Eigen::Isometry3d T_i_j = Eigen::Isometry3d::Identity();
+  Information6 information = Information6::Zero();
+};
+
+// The IMU parts of the configuration the stage uses when it fuses (YAML sections imu, imu_calibration, vote).
+struct FusionConfig {
+  ImuOptions imu;
+  ImuCalibrationOptions calibration;
+  VoteOptions vote;
+};
+
 class RegistrationStage {
  public:
   static constexpr const char* kName = "registration";
-  static constexpr int kVersion = 1;
+  // 2: pair entries carry the information of their 2d / 3d sub-estimates (for the vote).
+  static constexpr int kVersion = 2;
 
   RegistrationStage(RunContext* ctx, const SessionInfo& session, const FeaturesStage& features,
                     const CloudStage& clouds, const RegistrationOptions& options, const MatchOptions& match,
-                    const RansacOptions& ransac, const GlobalOptions& global, const IcpOptions& icp);
+                    const RansacOptions& ransac, const GlobalOptions& global, const IcpOptions& icp,
+                    const FusionConfig& fusion = FusionConfig());
 
   // Whether the options need 3D features at all.
   static bool Uses3d(const RegistrationOptions& options) { return options.mode != "2d"; }
@@ -61,10 +91,17 @@ class RegistrationStage {
   std::vector<StampedPose> Trajectory() const;
   // The session frame indices Trajectory() covers, in the same order.
   const std::vector<size_t>& frames() const { return features_->frames(); }
+  // Whether the trust vote ran (registration.fusion resolved for this session).
+  bool fusing() const { return fuse_; }
+  // One per frame after the first when fusing (empty otherwise): the IMU's estimate of that chain step.
+  const std::vector<ImuStep>& imu_steps() const { return imu_steps_; }
 
  private:
   std::optional<PosePrediction> Predict(size_t from, size_t to) const;
   Edge Pair(size_t a, size_t b, const std::optional<PosePrediction>& prediction, class SequentialStats* stats);
+  Edge Bridge(size_t k, const Edge& failed, const std::optional<PosePrediction>& prediction) const;
+  void RunFused(class SequentialStats* stats);
+  void RunVisionOnly(class SequentialStats* stats);
 
   RunContext* ctx_;
   const SessionInfo* session_;
@@ -77,6 +114,13 @@ class RegistrationStage {
   IcpOptions icp_;
   std::string canonical_;
   bool use_imu_ = false;
+  FusionConfig fusion_;
+  bool fuse_ = false;
+  std::unique_ptr<ImuOdometry> imu_odometry_;
+  std::vector<ImuStep> imu_steps_;
+  std::map<std::string, int> vote_rules_;
+  size_t failed_ = 0, stepped_ = 0, bridged_ = 0;
+  Information6 broken_info_ = Information6::Zero();
   Eigen::Vector3d gravity_ = Eigen::Vector3d::Zero();
 
   std::vector<Eigen::Isometry3d, Eigen::aligned_allocator<Eigen::Isometry3d>> poses_;  // per features frame

@@ -1,0 +1,108 @@
+#include "stages/registration/pair_vote.h"
+
+#include <algorithm>
+
+namespace recon {
+namespace {
+
+Information6 InformationFromJson(const nlohmann::json& j) {
+  Information6 info = Information6::Zero();
+  if (!j.is_array() || j.size() != 36) return info;
+  for (int r = 0; r < 6; ++r)
+    for (int c = 0; c < 6; ++c) info(r, c) = j[static_cast<size_t>(r * 6 + c)].get<double>();
+  return info;
+}
+
+nlohmann::json InformationToJson(const Information6& info) {
+  nlohmann::json out = nlohmann::json::array();
+  for (int r = 0; r < 6; ++r)
+    for (int c = 0; c < 6; ++c) out.push_back(info(r, c));
+  return out;
+}
+
+// An estimate from an EdgeSummary (register_3d.h) or an edge's own fields.
+std::optional<Estimate> FromSummary(const nlohmann::json& s, const char* source, const char* quality_key) {
+  if (!s.is_object() || !s.value("ok", false) || !s.contains("information")) return std::nullopt;
+  Estimate e;
+  e.T_i_j = IsometryFromJson(s.at("T_i_j"));
+  e.information = InformationFromJson(s.at("information"));
+  e.source = source;
+  const nlohmann::json& d = s.value("diagnostics", nlohmann::json::object());
+  e.quality = std::clamp(d.value(quality_key, 1.0), 0.0, 1.0);
+  return e;
+}
+
+std::optional<Estimate> FromEdge(const Edge& edge, const char* source, const char* quality_key) {
+  if (!edge.ok) return std::nullopt;
+  Estimate e;
+  e.T_i_j = edge.T_i_j;
+  e.information = edge.information;
+  e.source = source;
+  e.quality = std::clamp(edge.diagnostics.value(quality_key, 1.0), 0.0, 1.0);
+  return e;
+}
+
+}  // namespace
+
+VisionEstimates VisionEstimatesOf(const Edge& pair) {
+  VisionEstimates out;
+  if (pair.diagnostics.contains("2d") || pair.diagnostics.contains("3d")) {
+    out.e2d = FromSummary(pair.diagnostics.value("2d", nlohmann::json()), "2d", "inlier_ratio");
+    out.e3d = FromSummary(pair.diagnostics.value("3d", nlohmann::json()), "3d", "fitness");
+  } else if (pair.method == "3d") {
+    out.e3d = FromEdge(pair, "3d", "fitness");
+  } else {
+    out.e2d = FromEdge(pair, "2d", "inlier_ratio");
+  }
+  return out;
+}
+
+PairDecision DecidePair(const Edge& pair, const ImuPairEstimate& imu, double gap_seconds, const VoteOptions& options) {
+  const VisionEstimates vision = VisionEstimatesOf(pair);
+  std::optional<Estimate> e_imu;
+  if (imu.ok) {
+    // The IMU's translation rests on a velocity taken from the vision poses before the pair, so it is
+    // not independent of vision: it takes part in the agreement test, but fused with vision estimates
+    // only its rotation (the gyro's, independent) carries weight. Alone (bridging) it keeps everything.
+    Information6 rotation_only = Information6::Zero();
+    rotation_only.bottomRightCorner<3, 3>() = imu.information.bottomRightCorner<3, 3>() -
+                                              imu.information.bottomLeftCorner<3, 3>() *
+                                                  imu.information.topLeftCorner<3, 3>().ldlt().solve(
+                                                      imu.information.topRightCorner<3, 3>());
+    const bool with_vision = vision.e2d || vision.e3d;
+    e_imu = Estimate{imu.T_i_j, with_vision ? rotation_only : imu.information, "imu", 1};
+  }
+  PairDecision d;
+  d.vote = Vote(vision.e2d, vision.e3d, e_imu, gap_seconds, options);
+  for (const std::string& s : d.vote.used) d.uses_vision = d.uses_vision || s == "2d" || s == "3d";
+  d.uses_vision = d.vote.ok && d.uses_vision;
+  d.trusted = d.uses_vision && (d.vote.rule == "all_agree" || d.vote.rule.rfind("drop_", 0) == 0) &&
+              d.vote.used.size() >= 2;
+  std::vector<Estimate> used_vision;
+  for (const std::string& s : d.vote.used) {
+    if (s == "2d" && vision.e2d) used_vision.push_back(*vision.e2d);
+    if (s == "3d" && vision.e3d) used_vision.push_back(*vision.e3d);
+  }
+  if (!used_vision.empty()) d.vision_T_i_j = Fuse(used_vision).T_i_j;
+  return d;
+}
+
+void RecordDecision(const PairDecision& decision, const ImuPairEstimate& imu, Edge* edge) {
+  const VoteResult& v = decision.vote;
+  edge->diagnostics["vote"] = {{"ok", v.ok},
+                               {"rule", v.rule},
+                               {"reason", v.reason},
+                               {"used", v.used},
+                               {"uses_vision", decision.uses_vision},
+                               {"trusted", decision.trusted},
+                               {"T_i_j", IsometryToJson(v.T_i_j)},
+                               {"information", InformationToJson(v.information)}};
+  nlohmann::json j = {{"ok", imu.ok}, {"reason", imu.reason}};
+  if (imu.ok) {
+    j["T_i_j"] = IsometryToJson(imu.T_i_j);
+    j["velocity_i"] = {imu.velocity_i.x(), imu.velocity_i.y(), imu.velocity_i.z()};
+  }
+  edge->diagnostics["imu"] = j;
+}
+
+}  // namespace recon
