@@ -9,3 +9,4 @@ recon_add_test(e2e_odometry_test SOURCES odometry_test.cc DEPS recon_e2e_support
 recon_add_test(e2e_registration_test SOURCES registration_stage_test.cc DEPS recon_e2e_support recon_core)
 recon_add_test(e2e_registration_3d_test SOURCES registration_3d_test.cc DEPS recon_e2e_support)
 recon_add_test(e2e_loop_closure_test SOURCES loop_closure_test.cc DEPS recon_e2e_support stage_optimisation_core recon_eval)
+recon_add_test(e2e_imu_fusion_test SOURCES imu_fusion_test.cc DEPS recon_e2e_support recon_core fmt::fmt)

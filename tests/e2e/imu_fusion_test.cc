@@ -1,0 +1,200 @@
+// IMU fusion through the recon executable (issue 8, "must show"): a vision blackout bridged by the
+// IMU, the catastrophic-failure rate with and without fusion over random synthetic sessions, and what
+// fusion means on the TUM sequences (no IMU there).
+#include <gtest/gtest.h>
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <map>
+#include <random>
+
+#include "pipeline/core/edge.h"
+#include "tests/e2e/e2e_support.h"
+
+namespace recon::test {
+namespace {
+
+// Catastrophic failure (DESIGN.md "Targets"): ATE above this, or tracking lost.
+constexpr double kCatastrophicAte = 0.1;
+// Vision only: no fusion and no IMU prediction either (the constant-velocity model bridges failures).
+const std::vector<std::string> kVisionOnly = {"registration.fusion=none", "registration.prediction=motion"};
+
+struct RunOutcome {
+  bool ran = false;         // exit code 0 and a run.json with metrics
+  double ate = 0;           // m, ATE RMSE of the final trajectory
+  double ate_odometry = 0;  // m, of the odometry chain
+  size_t poses = 0;         // lines of trajectory.txt
+  nlohmann::json run;
+  std::string err;
+};
+
+// Runs the pipeline up to the optimisation (no export: it does not change the trajectory).
+RunOutcome RunSession(const std::filesystem::path& session, const std::filesystem::path& work, const std::string& name,
+                      const std::vector<std::string>& sets) {
+  std::vector<std::string> args = {"run",  session.string(), "--work", work.string(), "--name", name,
+                                   "--until", "optimisation", "-q"};
+  for (const std::string& s : sets) {
+    args.push_back("--set");
+    args.push_back(s);
+  }
+  RunOutcome out;
+  const CommandResult r = Recon(args);
+  out.err = r.err;
+  if (r.exit_code != 0) return out;
+  out.run = RunJson(work, name);
+  // A trajectory that cannot be evaluated (no metrics, or a non-finite ATE: poses lost) is tracking lost.
+  if (!out.run.contains("metrics") || !out.run["metrics"]["ate_m"]["rmse"].is_number()) return out;
+  out.ran = true;
+  out.ate = out.run["metrics"]["ate_m"]["rmse"].get<double>();
+  const nlohmann::json odometry = out.run.value("metrics_odometry", out.run["metrics"]);
+  out.ate_odometry = odometry["ate_m"]["rmse"].is_number() ? odometry["ate_m"]["rmse"].get<double>() : out.ate;
+  out.poses = Lines(ReadFileOrDie(work / "runs" / name / "trajectory.txt")).size() - 1;  // minus the header
+  return out;
+}
+
+// Tracking lost: the run failed, or a frame that was written has no pose.
+bool Catastrophic(const RunOutcome& r, size_t frames_written) {
+  return !r.ran || r.poses < frames_written || r.ate > kCatastrophicAte;
+}
+
+std::vector<Edge> Edges(const std::filesystem::path& work, const std::string& name) {
+  std::vector<Edge> out;
+  for (const auto& j : nlohmann::json::parse(ReadFileOrDie(work / "runs" / name / "edges.json")))
+    out.push_back(EdgeFromJson(j));
+  return out;
+}
+
+// Frames the session lists (rgb.txt without its comment lines).
+size_t FramesWritten(const std::filesystem::path& session) {
+  size_t n = 0;
+  for (const std::string& line : Lines(ReadFileOrDie(session / "rgb.txt"))) n += line[0] != '#';
+  return n;
+}
+
+TEST(ImuFusionTest, OneSecondBlackoutBrokenWithoutFusionBridgedByTheImuWithIt) {
+  TempDir dir("recon-imu-blackout");
+  const auto session = dir / "blackout";
+  ASSERT_EQ(Recon({"synth", session.string(), "--frames", "180", "--seed", "3", "--blackout", "2.5:1.0"}).exit_code, 0);
+  const auto work = dir / "work";
+  const RunOutcome vision = RunSession(session, work, "vision", kVisionOnly);
+  const RunOutcome fused = RunSession(session, work, "fused", {"registration.fusion=vote"});
+  ASSERT_TRUE(vision.ran) << vision.err;
+  ASSERT_TRUE(fused.ran) << fused.err;
+
+  // Vision only: the blacked-out pairs fail and are marked broken; the ATE is reported.
+  const auto reg_vision = StageOf(vision.run, "registration")["summary"];
+  EXPECT_EQ(reg_vision["fusion"], "none");
+  EXPECT_GE(reg_vision["broken"].get<int>(), 25) << "1 s at 30 fps is ~30 pairs without vision";
+  std::printf("blackout 1 s, vision only: %d broken pairs, ATE odometry %.4f m, optimised %.4f m\n",
+              reg_vision["broken"].get<int>(), vision.ate_odometry, vision.ate);
+  RecordProperty("ate_vision_only", std::to_string(vision.ate));
+
+  // Fusion: the same pairs are bridged by IMU edges carrying the IMU's covariance; every vote is recorded.
+  const auto reg_fused = StageOf(fused.run, "registration")["summary"];
+  EXPECT_EQ(reg_fused["fusion"], "vote");
+  EXPECT_GE(reg_fused["broken"].get<int>(), 25);
+  int voted = 0, imu_bridged = 0;
+  for (const Edge& e : Edges(work, "fused")) {
+    if (e.j != e.i + 1) continue;
+    ASSERT_TRUE(e.diagnostics.contains("vote")) << e.i << "-" << e.j;
+    EXPECT_FALSE(e.diagnostics["vote"]["rule"].get<std::string>().empty());
+    ++voted;
+  }
+  const auto graph = nlohmann::json::parse(ReadFileOrDie(work / "runs" / "fused" / "pose_graph.json"));
+  for (const auto& e : graph["edges"]) imu_bridged += e["type"] == "broken";
+  EXPECT_EQ(voted, 179);
+  EXPECT_GT(imu_bridged, 0) << "the blackout reaches the pose graph as broken edges";
+  std::printf("blackout 1 s, fused: %d broken pairs bridged by the IMU, vote rules %s, ATE odometry %.4f m, "
+              "optimised %.4f m\n",
+              reg_fused["broken"].get<int>(), reg_fused["vote_rules"].dump().c_str(), fused.ate_odometry, fused.ate);
+  RecordProperty("ate_fused", std::to_string(fused.ate));
+  EXPECT_FALSE(Catastrophic(fused, FramesWritten(session)));
+  EXPECT_LE(fused.ate, 0.05);
+}
+
+
+// Ten short sessions with random seeds and a random vision blackout or dropped-frame stretch (seeded
+// from a fixed master seed, so the test is reproducible): every session is run vision-only and fused.
+// Quarter-VGA images keep the 20 runs within ~3 minutes on 2 cores.
+TEST(ImuFusionTest, CatastrophicFailureRateOverRandomSessions) {
+  TempDir dir("recon-imu-rate");
+  std::mt19937 rng(20261212);
+  const auto uniform = [&](double a, double b) { return std::uniform_real_distribution<double>(a, b)(rng); };
+  constexpr int kSessions = 10;
+  int failed_vision = 0, failed_fused = 0;
+  std::vector<double> ate_vision, ate_fused;
+  for (int n = 0; n < kSessions; ++n) {
+    const int seed = std::uniform_int_distribution<int>(1, 100000)(rng);
+    const bool blackout = uniform(0, 1) < 0.6;
+    const double start = uniform(1.5, 3.0);
+    const double duration = blackout ? uniform(0.5, 1.2) : uniform(0.3, 1.0);
+    const std::string event = fmt::format("{:.2f}:{:.2f}", start, duration);
+    const auto session = dir / fmt::format("s{}", n);
+    ASSERT_EQ(Recon({"synth", session.string(), "--frames", "150", "--seed", std::to_string(seed),
+                     blackout ? "--blackout" : "--drop", event, "--set", "synth.width=320", "--set",
+                     "synth.height=240", "--set", "synth.fx=262.5", "--set", "synth.fy=262.5", "--set",
+                     "synth.cx=159.5", "--set", "synth.cy=119.5"})
+                  .exit_code,
+              0);
+    std::printf("session %d: seed %d, %s %s s\n", n, seed, blackout ? "blackout" : "drop", event.c_str());
+    std::fflush(stdout);
+    const size_t frames = FramesWritten(session);
+    const auto work = dir / fmt::format("w{}", n);
+    const RunOutcome vision = RunSession(session, work, "vision", kVisionOnly);
+    const RunOutcome fused = RunSession(session, work, "fused", {"registration.fusion=vote"});
+    const bool cat_vision = Catastrophic(vision, frames), cat_fused = Catastrophic(fused, frames);
+    failed_vision += cat_vision;
+    failed_fused += cat_fused;
+    ate_vision.push_back(vision.ate);
+    ate_fused.push_back(fused.ate);
+    std::printf("  vision-only ATE %.4f m%s, fused ATE %.4f m%s\n", vision.ate,
+                cat_vision ? (vision.ran ? " (catastrophic)" : " (catastrophic: tracking lost)") : "", fused.ate,
+                cat_fused ? (fused.ran ? " (catastrophic)" : " (catastrophic: tracking lost)") : "");
+    EXPECT_TRUE(fused.ran) << fused.err;
+  }
+  std::printf("catastrophic failure rate (ATE > %.2f m or tracking lost) over %d sessions: vision only %d/%d "
+              "(%.0f%%), fused %d/%d (%.0f%%)\n",
+              kCatastrophicAte, kSessions, failed_vision, kSessions, 100.0 * failed_vision / kSessions, failed_fused,
+              kSessions, 100.0 * failed_fused / kSessions);
+  RecordProperty("failure_rate_vision_only", std::to_string(static_cast<double>(failed_vision) / kSessions));
+  RecordProperty("failure_rate_fused", std::to_string(static_cast<double>(failed_fused) / kSessions));
+  EXPECT_EQ(failed_fused, 0);
+  EXPECT_LE(failed_fused, failed_vision);
+}
+
+// fr3/teddy and fr3/cabinet carry no IMU at all (PROVENANCE.txt), so "fused" there is the fusion of the
+// 2D and 3D estimates: `combined` (CombineEstimates) and the vote of 2D against 3D (fusion=vote without
+// an IMU). Records the ATE of 2D, 3D and both fused variants; the better fused one must be within 2 mm
+// of the best single method. Not "no worse": measured, on teddy the fused variants trail 2D alone by
+// ~2 mm (3D on Kinect depth is over-confident, docs/registration.md); the bound guards that gap from
+// growing, it does not show that fusion wins there.
+TEST(ImuFusionTest, TumTwoDThreeDAndFused) {
+  constexpr double kTolerance = 0.002;  // m
+  for (const auto& session : {SharedDataDir() / "rgbd_dataset_freiburg3_teddy_200frames",
+                              SourceDir() / "sample_data" / "rgbd_dataset_freiburg3_cabinet_keyframes"}) {
+    TempDir dir("recon-imu-tum");
+    const std::string name = session.filename().string();
+    std::map<std::string, double> ate;
+    const std::vector<std::pair<std::string, std::vector<std::string>>> modes = {
+        {"2d", {"registration.mode=2d", "registration.fusion=none"}},
+        {"3d", {"registration.mode=3d", "registration.fusion=none"}},
+        {"combined", {"registration.mode=combined", "registration.fusion=none"}},
+        {"vote", {"registration.mode=combined", "registration.fusion=vote"}}};
+    for (const auto& [mode, sets] : modes) {
+      const RunOutcome r = RunSession(session, dir.path(), mode, sets);
+      ASSERT_TRUE(r.ran) << name << " " << mode << ": " << r.err;
+      ate[mode] = r.ate;
+      RecordProperty(name + "_ate_" + mode, std::to_string(r.ate));
+    }
+    const double best_single = std::min(ate["2d"], ate["3d"]);
+    const double best_fused = std::min(ate["combined"], ate["vote"]);
+    std::printf("%s ATE (optimised): 2d %.4f m, 3d %.4f m, fused: combined %.4f m, 2d/3d vote %.4f m\n",
+                name.c_str(), ate["2d"], ate["3d"], ate["combined"], ate["vote"]);
+    EXPECT_LE(best_fused, best_single + kTolerance) << name;
+  }
+}
+
+}  // namespace
+}  // namespace recon::test
