@@ -29,7 +29,7 @@
 
 namespace recon {
 
-// Options of the calibration (YAML section `imu.calibration`).
+// Options of the calibration (YAML section `imu_calibration`).
 struct ImuCalibrationOptions {
   double window = 2.5;              // s, length of one calibration window (seed 002: every 2-3 s)
   int min_pairs = 10;               // reliable frame pairs a window needs for an estimate

@@ -10,7 +10,7 @@
 
 namespace recon {
 
-// Options of the IMU filter (YAML section `imu.filter`).
+// Options of the IMU filter (YAML section `imu`, with the noise model and ImuOptions).
 struct ImuFilterOptions {
   double cutoff_hz = 20;    // Hz, -6 dB frequency of the forward-backward Butterworth; 0 = no filtering
   double time_offset = 0;   // s, added to every IMU timestamp (IMU clock -> camera clock)

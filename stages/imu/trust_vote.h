@@ -26,7 +26,7 @@ struct Estimate {
   double quality = 1;  // in [0, 1]: 3D fitness, 2D inlier ratio; the IMU's is not used
 };
 
-// Options of the vote (YAML section `imu.vote`).
+// Options of the vote (YAML section `vote`).
 struct VoteOptions {
   double agree_translation = 0.03;  // m, two estimates agree when T_a^-1 T_b moves less than this ...
   double agree_rotation_deg = 2.0;  // deg, ... and rotates less than this
