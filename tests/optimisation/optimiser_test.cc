@@ -317,13 +317,17 @@ TEST(OptimiserOptions, CheckNamesTheField) {
   o = OptimiserOptions(), o.threads = -1;
   EXPECT_EQ(check(o), "threads");
   const auto names = FieldNames([&](OptionVisitor& v) { o.Describe(v); });
-  EXPECT_EQ(names.size(), 9u);
+  EXPECT_EQ(names.size(), 10u);
   // threads does not change results, so it stays out of the cache key.
   OptimiserOptions a, b;
   b.threads = 7;
   EXPECT_EQ(CanonicalOf(a), CanonicalOf(b));
   b.loss = "huber";
   EXPECT_NE(CanonicalOf(a), CanonicalOf(b));
+  // imu_factors changes the graph, so it is in the key.
+  OptimiserOptions c;
+  c.imu_factors = true;
+  EXPECT_NE(CanonicalOf(a), CanonicalOf(c));
 }
 
 // --- Optimisation ---------------------------------------------------------------------------------
