@@ -61,16 +61,13 @@ PairDecision DecidePair(const Edge& pair, const ImuPairEstimate& imu, double gap
   const VisionEstimates vision = VisionEstimatesOf(pair);
   std::optional<Estimate> e_imu;
   if (imu.ok) {
-    // The IMU's translation rests on a velocity taken from the vision poses before the pair, so it is
-    // not independent of vision: it takes part in the agreement test, but fused with vision estimates
-    // only its rotation (the gyro's, independent) carries weight. Alone (bridging) it keeps everything.
-    Information6 rotation_only = Information6::Zero();
-    rotation_only.bottomRightCorner<3, 3>() = imu.information.bottomRightCorner<3, 3>() -
-                                              imu.information.bottomLeftCorner<3, 3>() *
-                                                  imu.information.topLeftCorner<3, 3>().ldlt().solve(
-                                                      imu.information.topRightCorner<3, 3>());
+    // With vision the IMU votes but adds no information to the fused estimate. Its translation rests on
+    // a velocity taken from the vision poses (not independent of them), and its rotation's per-pair
+    // covariance cannot say that the gyro-bias error is the same in every pair: fused into every step
+    // it made the chain ~10x over-confident in rotation over a lap, and the pose graph then switched off
+    // correct loops (SyntheticLoopTest: precision 0.65). Alone (bridging) it keeps its information.
     const bool with_vision = vision.e2d || vision.e3d;
-    e_imu = Estimate{imu.T_i_j, with_vision ? rotation_only : imu.information, "imu", 1};
+    e_imu = Estimate{imu.T_i_j, with_vision ? Information6::Zero() : imu.information, "imu", 1};
   }
   PairDecision d;
   d.vote = Vote(vision.e2d, vision.e3d, e_imu, gap_seconds, options);

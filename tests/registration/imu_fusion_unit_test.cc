@@ -161,17 +161,18 @@ TEST(PairVoteTest, ReadsBothVisionEstimatesFromTheEdge) {
   EXPECT_NEAR(v.e2d->T_i_j.translation().x(), 0.02, 1e-12);
 }
 
-TEST(PairVoteTest, AgreeingImuAddsOnlyItsRotationToTheFusedEstimate) {
+TEST(PairVoteTest, AgreeingImuVotesButAddsNoInformationToVision) {
   const Edge pair = PairEdge(Moved(0.020, 1.0), Moved(0.021, 1.0));
-  const PairDecision d = DecidePair(pair, ImuAt(Moved(0.025, 1.0)), 0.033, VoteOptions());
+  const PairDecision d = DecidePair(pair, ImuAt(Moved(0.025, 1.3)), 0.033, VoteOptions());
   EXPECT_EQ(d.vote.rule, "all_agree");
+  EXPECT_EQ(d.vote.used.size(), 3u);
   EXPECT_TRUE(d.uses_vision);
   EXPECT_TRUE(d.trusted);
-  // Translation information is the vision estimates' only; rotation gets the IMU's on top.
+  // The information is the vision estimates' sum, and the IMU (5 mm, 0.3 deg off) does not pull the result.
   EXPECT_NEAR(d.vote.information(0, 0), 3e4, 1e-3);
-  EXPECT_GT(d.vote.information(4, 4), 1e5);
-  // The IMU's translation (5 mm off) does not pull the fused translation.
+  EXPECT_NEAR(d.vote.information(4, 4), 3e4, 1e-3);
   EXPECT_NEAR(d.vote.T_i_j.translation().x(), (0.020 * 1e4 + 0.021 * 2e4) / 3e4, 1e-5);
+  EXPECT_LT(AngleDeg(d.vote.T_i_j.linear(), Moved(0, 1.0).linear()), 1e-4);
 }
 
 TEST(PairVoteTest, VisionFailureLeavesTheImuAloneAndUntrusted) {
