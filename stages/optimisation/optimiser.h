@@ -38,9 +38,10 @@ struct OptimiserOptions {
   double function_tolerance = 1e-8;  // a solve ends when |cost change| / cost falls below this
   bool imu_factors = false;          // add an `imu` edge per keyframe span from the preintegrated IMU (when the
                                      // registration fused a gyro IMU; the stage builds them, the optimiser treats
-                                     // them as any non-loop edge): the gyro's relative rotation with its information.
-                                     // Off by default: the vote already fused the gyro into the odometry edges, so
-                                     // it counts twice, and measured it changes nothing (docs/imu.md)
+                                     // them as any non-loop edge): the gyro's relative rotation with its information,
+                                     // the only way it enters the graph (the vote adds no IMU information). Off by
+                                     // default until measured with loop closures (docs/imu.md: blackout ATE 0.0145 m
+                                     // off, 0.0065 m on)
   int threads = 0;                   // 0: hardware concurrency. Accepted but unused: the solve runs on one thread
                                      // so that results are bit-identical (see OptimisePoseGraph). Not in the key
 
