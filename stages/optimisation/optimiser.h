@@ -36,6 +36,12 @@ struct OptimiserOptions {
   int prune_rounds = 3;              // prune-and-re-optimise rounds, at most
   int max_iterations = 100;          // Levenberg-Marquardt iterations per solve, at most
   double function_tolerance = 1e-8;  // a solve ends when |cost change| / cost falls below this
+  bool imu_factors = false;          // add an `imu` edge per keyframe span from the preintegrated IMU (when the
+                                     // registration fused a gyro IMU; the stage builds them, the optimiser treats
+                                     // them as any non-loop edge): the gyro's relative rotation with its information,
+                                     // the only way it enters the graph (the vote adds no IMU information). Off by
+                                     // default until measured with loop closures (docs/imu.md: blackout ATE 0.0145 m
+                                     // off, 0.0065 m on)
   int threads = 0;                   // 0: hardware concurrency. Accepted but unused: the solve runs on one thread
                                      // so that results are bit-identical (see OptimisePoseGraph). Not in the key
 
