@@ -194,7 +194,7 @@ vocabulary:
 optimisation:
   loss: cauchy                     # robust loss on loop edges (others are never robustified)
   loss_scale: 3                    # where the robust loss bends, in whitened-residual units (chi)
-  outlier_rejection: switchable    # false-loop handling: switch variables, or chi2 pruning
+  outlier_rejection: prune         # false-loop handling: switch variables, or chi2 pruning
   switch_prior_sigma: 0.25         # std dev of the switch prior, dimensionless
   prune_chi2: 16.8                 # chi2 above which a loop edge is pruned (6 dof)
   prune_rounds: 3                  # prune-and-re-optimise rounds, at most

@@ -300,7 +300,9 @@ std::vector<RuleOutcome> EvaluateFailRules(const std::vector<FailRule>& rules, c
                     : m->percent == PercentMeaning::kFraction ? rule.value / 100.0
                                                               : rule.value / 100.0 * std::abs(v->reference);
       o.fired = Holds(o.value, rule.op, o.threshold);
-      o.message = fmt::format("{}: {} ({} = {:.6g}, {} {:.6g})", rule.text, o.fired ? "FIRED" : "ok",
+      // "ok (ate_increase = 0.00245; fires when > 0.00246)": the value, then the rule's threshold in
+      // the metric's own unit (a percentage already turned into it).
+      o.message = fmt::format("{}: {} ({} = {:.6g}; fires when {} {:.6g})", rule.text, o.fired ? "FIRED" : "ok",
                               rule.qualifier.empty() ? rule.metric : rule.metric + "." + rule.qualifier, o.value,
                               OpText(rule.op), o.threshold);
     }

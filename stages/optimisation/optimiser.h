@@ -23,7 +23,8 @@ struct OptimiserOptions {
                                      // consistent 6-dof edge has chi2 ~ 6, and Cauchy at 1 trades correct loops
                                      // of chi2 ~ 50 for slack in the odometry (measured: 7 of 40 correct loops
                                      // pruned on a clean graph)
-  std::string outlier_rejection = "switchable";  // none | switchable | prune:
+  std::string outlier_rejection = "prune";  // none | switchable | prune (default: the 10k-node / 30k-edge
+                                     // graph in 9.1 s against 9.8-10.5 s for switchable, same precision/recall):
                                      // switchable: a switch s in [0, 1] per loop edge scales its residual, with a
                                      // prior residual (1 - s) / switch_prior_sigma (Suenderhauf & Protzel 2012,
                                      // linear switch function); prune: drop loop edges whose chi2 is above
