@@ -117,7 +117,8 @@ void ExportStage::Run(const std::filesystem::path& out_dir) {
       .Input("tsdf", tsdf_key.digest);
   const StageKey mesh_key = MakeKey(mesh_kb);
   const StageKey octomap_key = key_of("octomap", CanonicalOf(config_.octomap) + "|" + CanonicalOf(config_.occupancy));
-  const StageKey cloud_key = key_of("cloud", CanonicalOf(eo) + "|" + CanonicalOf(config_.tsdf));
+  // The cloud uses one TSDF option, its depth range: only that enters its key.
+  const StageKey cloud_key = key_of("cloud", CanonicalOf(eo) + fmt::format("|tsdf.max_depth={:.17g}", config_.tsdf.max_depth));
 
   // One pass over the frames builds every artefact that is not cached (each frame's depth and colour
   // loaded once, the builders fed side by side). Whether an entry is cached is judged from its

@@ -5,7 +5,7 @@
 //   BM_Fpfh           FPFH from the neighbour lists and normals
 //   BM_Gradient       colour gradients (Park et al. 2017 eq. 10)
 //   BM_CloudFeatures  the whole ComputeCloudFeatures
-// The data-loading part (LoadTeddy) is shared with the registration benchmarks in this file.
+// The frames come from tests/bench/teddy_frames.h (shared with export_bench), loaded once per use.
 // Run: cloud_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
 #include <opencv2/imgcodecs.hpp>
@@ -23,6 +23,7 @@
 #include "stages/features/cloud_steps.h"
 #include "stages/registration/global_registration.h"
 #include "stages/registration/icp.h"
+#include "tests/bench/teddy_frames.h"
 #include "tests/support/test_support.h"
 
 namespace recon {
@@ -34,42 +35,9 @@ constexpr int kFrames = 8;      // frames per iteration
 constexpr int kFirstFrame = 10;  // associations.txt rows kFirstFrame, + kFrameStep, ...
 constexpr int kFrameStep = 20;
 
-Intrinsics TeddyIntrinsics() {
-  Intrinsics K;
-  K.fx = 535.4, K.fy = 539.2, K.cx = 320.1, K.cy = 247.6;
-  return K;
-}
-
-struct RgbdFrame {
-  double t = 0;  // s, colour timestamp
-  cv::Mat bgr;   // CV_8UC3
-  cv::Mat depth; // CV_32FC1, m
-};
-
-// Rows first, first + step, ... of associations.txt (colour PNG, depth PNG / 5000); empty when
-// the data is missing.
-std::vector<RgbdFrame> LoadTeddy(int count, int first, int step) {
-  const auto dir = test::SharedDataDir() / "rgbd_dataset_freiburg3_teddy_200frames";
-  std::ifstream list(dir / "associations.txt");
-  std::vector<std::string> lines;
-  for (std::string line; std::getline(list, line);)
-    if (!line.empty() && line[0] != '#') lines.push_back(line);
-  std::vector<RgbdFrame> frames;
-  for (int k = 0; k < count; ++k) {
-    const int row = first + k * step;
-    if (row >= static_cast<int>(lines.size())) return {};
-    std::istringstream fields(lines[row]);
-    RgbdFrame f;
-    double t_depth = 0;
-    std::string rgb, depth;
-    fields >> f.t >> rgb >> t_depth >> depth;
-    f.bgr = cv::imread((dir / rgb).string(), cv::IMREAD_COLOR);
-    cv::imread((dir / depth).string(), cv::IMREAD_UNCHANGED).convertTo(f.depth, CV_32F, 1.0 / 5000);
-    if (f.bgr.empty() || f.depth.empty()) return {};
-    frames.push_back(std::move(f));
-  }
-  return frames;
-}
+using bench::LoadTeddy;
+using bench::TeddyIntrinsics;
+using RgbdFrame = bench::TeddyFrame;
 
 // The frames and the intermediate results of the cloud steps, computed once per process.
 struct CloudData {
@@ -86,7 +54,7 @@ struct CloudData {
 const CloudData& Data() {
   static const CloudData data = [] {
     CloudData d;
-    d.frames = LoadTeddy(kFrames, kFirstFrame, kFrameStep);
+    d.frames = LoadTeddy(kFrames, kFirstFrame, kFrameStep, false);
     for (const RgbdFrame& f : d.frames) {
       d.voxels.push_back(cloud::Downsample(f.bgr, f.depth, d.K, d.options));
       d.neighbours.push_back(cloud::FindNeighbours(d.voxels.back(), d.options.normal_radius, d.options.fpfh_radius));
@@ -218,7 +186,7 @@ const std::vector<IcpPair>& IcpPairs() {
   static const std::vector<IcpPair> pairs = [] {
     std::vector<IcpPair> out;
     const CloudData& d = Data();
-    const std::vector<RgbdFrame> partners = LoadTeddy(kFrames, kFirstFrame + 1, kFrameStep);
+    const std::vector<RgbdFrame> partners = LoadTeddy(kFrames, kFirstFrame + 1, kFrameStep, false);
     const auto dir = test::SharedDataDir() / "rgbd_dataset_freiburg3_teddy_200frames";
     const std::vector<StampedPose> gt = ReadTumTrajectory(dir / "groundtruth.txt");
     for (size_t k = 0; k < d.frames.size() && k < partners.size(); ++k) {
@@ -297,7 +265,7 @@ const GlobalData& GlobalPairs() {
   static const GlobalData data = [] {
     GlobalData d;
     const CloudData& cd = Data();
-    const std::vector<RgbdFrame> frames = LoadTeddy(18, 10, 10);
+    const std::vector<RgbdFrame> frames = LoadTeddy(18, 10, 10, false);
     const auto dir = test::SharedDataDir() / "rgbd_dataset_freiburg3_teddy_200frames";
     if (frames.empty()) return d;
     const std::vector<StampedPose> gt = ReadTumTrajectory(dir / "groundtruth.txt");

@@ -5,7 +5,7 @@
 //   BM_MarchingCubes/<voxel mm>   ExtractMesh of the volume of all loaded frames; triangles counted
 //   BM_OctoMapInsert/<voxel mm>/<discretize>/<colour>   OctoMap ray casting of every loaded frame
 //                                 (single-threaded); ms_per_frame as above
-// The data-loading part (LoadTeddy) is shared with the other export benchmarks of this file.
+// The frames come from tests/bench/teddy_frames.h (shared with cloud_bench).
 // Run: export_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
 #include <opencv2/imgcodecs.hpp>
@@ -20,6 +20,7 @@
 #include "stages/export/marching_cubes.h"
 #include "stages/export/octomap_writer.h"
 #include "stages/export/tsdf.h"
+#include "tests/bench/teddy_frames.h"
 #include "tests/support/test_support.h"
 
 namespace recon {
@@ -31,49 +32,11 @@ constexpr int kFrames = 40;     // frames per iteration
 constexpr int kFirstFrame = 0;  // associations.txt rows kFirstFrame, + kFrameStep, ...
 constexpr int kFrameStep = 5;
 
-Intrinsics TeddyIntrinsics() {
-  Intrinsics K;
-  K.fx = 535.4, K.fy = 539.2, K.cx = 320.1, K.cy = 247.6;
-  return K;
-}
-
-struct PosedFrame {
-  double t = 0;                       // s, colour timestamp
-  cv::Mat bgr;                        // CV_8UC3
-  cv::Mat depth;                      // CV_32FC1, m
-  Eigen::Isometry3d world_from_cam;  // ground truth, interpolated at t
-};
-
-// Rows first, first + step, ... of associations.txt (colour PNG, depth PNG / 5000) that have a
-// ground-truth pose; empty when the data is missing.
-std::vector<PosedFrame> LoadTeddy(int count, int first, int step) {
-  const auto dir = test::SharedDataDir() / "rgbd_dataset_freiburg3_teddy_200frames";
-  std::ifstream list(dir / "associations.txt");
-  if (!list) return {};
-  const std::vector<StampedPose> gt = ReadTumTrajectory(dir / "groundtruth.txt");
-  std::vector<std::string> lines;
-  for (std::string line; std::getline(list, line);)
-    if (!line.empty() && line[0] != '#') lines.push_back(line);
-  std::vector<PosedFrame> frames;
-  for (int row = first; row < static_cast<int>(lines.size()) && static_cast<int>(frames.size()) < count; row += step) {
-    std::istringstream fields(lines[row]);
-    PosedFrame f;
-    double t_depth = 0;
-    std::string rgb, depth;
-    fields >> f.t >> rgb >> t_depth >> depth;
-    const auto pose = InterpolatePose(gt, f.t, 0.1);
-    if (!pose) continue;
-    f.world_from_cam = *pose;
-    f.bgr = cv::imread((dir / rgb).string(), cv::IMREAD_COLOR);
-    cv::imread((dir / depth).string(), cv::IMREAD_UNCHANGED).convertTo(f.depth, CV_32F, 1.0 / 5000);
-    if (f.bgr.empty() || f.depth.empty()) return {};
-    frames.push_back(std::move(f));
-  }
-  return frames;
-}
+using bench::TeddyIntrinsics;
+using PosedFrame = bench::TeddyFrame;
 
 const std::vector<PosedFrame>& Teddy() {
-  static const std::vector<PosedFrame> frames = LoadTeddy(kFrames, kFirstFrame, kFrameStep);
+  static const std::vector<PosedFrame> frames = bench::LoadTeddy(kFrames, kFirstFrame, kFrameStep, true);
   return frames;
 }
 

@@ -12,31 +12,19 @@
 #include "stages/imu/imu_calibration.h"
 #include "stages/imu/imu_filter.h"
 #include "stages/imu/preintegration.h"
+#include "tests/support/synth_imu.h"
 
 namespace recon {
 namespace {
 
+using test::RotationErrorDeg;
+using test::ToSessionSamples;
+
+using test::NoiseFreeImuOptions;
+
 constexpr double kPi = 3.14159265358979323846;
 using Vector9d = Eigen::Matrix<double, 9, 1>;
 using Vector6d = Eigen::Matrix<double, 6, 1>;
-
-synth::SynthOptions NoiseFree(int frames = 150) {
-  synth::SynthOptions o;
-  o.frames = frames;
-  o.lap_duration = 10;  // handheld walking pace
-  o.gyro_noise = o.accel_noise = o.gyro_bias = o.accel_bias = 0;
-  return o;
-}
-
-std::vector<ImuSample> ToSamples(const std::vector<synth::ImuSample>& in) {
-  std::vector<ImuSample> out;
-  for (const synth::ImuSample& s : in) out.push_back({s.t, s.gyro, s.accel});
-  return out;
-}
-
-double AngleDeg(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
-  return Eigen::AngleAxisd(a.transpose() * b).angle() * 180 / kPi;
-}
 
 Eigen::Vector3d Log(const Eigen::Matrix3d& R) {
   const Eigen::AngleAxisd aa(R);
@@ -120,15 +108,15 @@ TEST(ImuFilter, RemovesNoiseWithoutDelayingAStep) {
 }
 
 TEST(Preintegration, MatchesGroundTruthRotationAndPosition) {
-  const synth::SynthOptions o = NoiseFree();
+  const synth::SynthOptions o = NoiseFreeImuOptions();
   const synth::Trajectory traj(o);
-  const std::vector<ImuSample> imu = ToSamples(synth::SimulateImu(traj, o));
+  const std::vector<ImuSample> imu = ToSessionSamples(synth::SimulateImu(traj, o));
   const Eigen::Vector3d g = synth::GravityWorld();
   double worst_rot = 0, worst_pos = 0, worst_vel = 0;
   for (double t0 : {0.0, 1.0123, 2.4567, 3.5}) {
     const ImuDelta r = Preintegrate(imu, t0, t0 + 1.0);
     const Eigen::Matrix3d R_true = traj.WorldFromCam(t0).linear().transpose() * traj.WorldFromCam(t0 + 1).linear();
-    worst_rot = std::max(worst_rot, AngleDeg(r.dR, R_true));
+    worst_rot = std::max(worst_rot, RotationErrorDeg(r.dR, R_true));
     const double t1 = t0 + 0.5;
     const ImuDelta d = Preintegrate(imu, t0, t1);
     const synth::TrajectoryState si = traj.State(t0), sj = traj.State(t1);
@@ -145,11 +133,11 @@ TEST(Preintegration, MatchesGroundTruthRotationAndPosition) {
 }
 
 TEST(Preintegration, BiasUpdateAndCoverage) {
-  synth::SynthOptions o = NoiseFree();
+  synth::SynthOptions o = NoiseFreeImuOptions();
   o.gyro_bias = 2e-3;
   o.accel_bias = 2e-2;
   const synth::Trajectory traj(o);
-  const std::vector<ImuSample> imu = ToSamples(synth::SimulateImu(traj, o));
+  const std::vector<ImuSample> imu = ToSessionSamples(synth::SimulateImu(traj, o));
   Preintegration p(Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(), ImuNoise());
   ASSERT_TRUE(p.Integrate(imu, 1.0, 1.4));
   ASSERT_TRUE(p.Integrate(imu, 1.4, 2.0));  // appended
@@ -157,8 +145,8 @@ TEST(Preintegration, BiasUpdateAndCoverage) {
   const ImuDelta fixed = p.Corrected(synth::GyroBias(o), synth::AccelBias(o));
   Preintegration exact(synth::GyroBias(o), synth::AccelBias(o), ImuNoise());
   ASSERT_TRUE(exact.Integrate(imu, 1.0, 2.0));
-  EXPECT_GT(AngleDeg(p.Delta().dR, exact.Delta().dR), 0.1);  // the bias matters ...
-  EXPECT_LT(AngleDeg(fixed.dR, exact.Delta().dR), 1e-3);      // ... and eq. 44 removes it, to first order
+  EXPECT_GT(RotationErrorDeg(p.Delta().dR, exact.Delta().dR), 0.1);  // the bias matters ...
+  EXPECT_LT(RotationErrorDeg(fixed.dR, exact.Delta().dR), 1e-3);      // ... and eq. 44 removes it, to first order
   // (the rest is second order: ~ 1/2 |b_g t|^2 |f| ~ 1e-4 m/s with |f| ~ g)
   EXPECT_LT((fixed.dv - exact.Delta().dv).norm(), 0.01 * (p.Delta().dv - exact.Delta().dv).norm());
   EXPECT_LT((fixed.dp - exact.Delta().dp).norm(), 0.01 * (p.Delta().dp - exact.Delta().dp).norm());
@@ -169,9 +157,9 @@ TEST(Preintegration, BiasUpdateAndCoverage) {
 }
 
 TEST(Preintegration, CovarianceGrowsWithTime) {
-  const synth::SynthOptions o = NoiseFree();
+  const synth::SynthOptions o = NoiseFreeImuOptions();
   const synth::Trajectory traj(o);
-  const std::vector<ImuSample> imu = ToSamples(synth::SimulateImu(traj, o));
+  const std::vector<ImuSample> imu = ToSessionSamples(synth::SimulateImu(traj, o));
   Preintegration p(Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(), ImuNoise());
   Eigen::Vector3d last = Eigen::Vector3d::Zero();
   for (int k = 1; k <= 20; ++k) {
@@ -185,9 +173,9 @@ TEST(Preintegration, CovarianceGrowsWithTime) {
 
 // Monte Carlo over white noise: the spread of the increments against Forster's covariance.
 TEST(Preintegration, CovarianceMatchesMonteCarlo) {
-  const synth::SynthOptions o = NoiseFree();
+  const synth::SynthOptions o = NoiseFreeImuOptions();
   const synth::Trajectory traj(o);
-  const std::vector<ImuSample> clean = ToSamples(synth::SimulateImu(traj, o));
+  const std::vector<ImuSample> clean = ToSessionSamples(synth::SimulateImu(traj, o));
   const ImuNoise noise = Noise(1e-3, 1e-2);
   const double t0 = 1.0, t1 = 2.0;
   const ImuDelta ref = Preintegrate(clean, t0, t1, noise);
@@ -221,7 +209,7 @@ TEST(Preintegration, CovarianceMatchesMonteCarlo) {
 }
 
 TEST(ImuRelativePose, MatchesGroundTruthWithAMountedImu) {
-  const synth::SynthOptions o = NoiseFree();
+  const synth::SynthOptions o = NoiseFreeImuOptions();
   const synth::Trajectory traj(o);
   for (const Eigen::Isometry3d& mount : {Eigen::Isometry3d(Eigen::Isometry3d::Identity()), Mount()}) {
     const std::vector<ImuSample> imu = MountedImu(traj, mount, 0.5, 3.0);
@@ -233,7 +221,7 @@ TEST(ImuRelativePose, MatchesGroundTruthWithAMountedImu) {
       ASSERT_TRUE(r.ok);
       const Eigen::Isometry3d truth = traj.WorldFromCam(t_i).inverse() * traj.WorldFromCam(t_j);
       EXPECT_LT((r.T_i_j.translation() - truth.translation()).norm(), 0.001) << span;
-      EXPECT_LT(AngleDeg(r.T_i_j.linear(), truth.linear()), 0.01) << span;
+      EXPECT_LT(RotationErrorDeg(r.T_i_j.linear(), truth.linear()), 0.01) << span;
       EXPECT_LT((r.velocity_j - traj.State(t_j).velocity).norm(), 0.002) << span;
       EXPECT_GT(r.information.determinant(), 0);
     }
@@ -246,7 +234,7 @@ TEST(ImuRelativePose, MatchesGroundTruthWithAMountedImu) {
 // Monte Carlo over IMU noise, bias and initial velocity with a mounted IMU: the camera-frame spread
 // of T_i_j against the information (tests the velocity term, the bias term and the adjoint).
 TEST(ImuRelativePose, InformationMatchesMonteCarlo) {
-  const synth::SynthOptions o = NoiseFree();
+  const synth::SynthOptions o = NoiseFreeImuOptions();
   const synth::Trajectory traj(o);
   const Eigen::Isometry3d mount = Mount();
   const std::vector<ImuSample> clean = MountedImu(traj, mount, 0.5, 2.5);
@@ -316,9 +304,9 @@ TEST(ImuGravity, DirectionFromTheAccelerometerAndRollPitchCheck) {
   EXPECT_FALSE(GravityDirectionInCamera(imu, 5.0, 0.2, mount, false).ok);
 
   // On the moving synthetic camera, with the gyro: within the tilt the loop's mean acceleration causes.
-  const synth::SynthOptions o = NoiseFree();
+  const synth::SynthOptions o = NoiseFreeImuOptions();
   const synth::Trajectory traj(o);
-  const std::vector<ImuSample> moving = ToSamples(synth::SimulateImu(traj, o));
+  const std::vector<ImuSample> moving = ToSessionSamples(synth::SimulateImu(traj, o));
   const Eigen::Isometry3d I = Eigen::Isometry3d::Identity();
   for (double t : {1.0, 2.5, 4.0}) {
     const GravityDirection g = GravityDirectionInCamera(moving, t, 1.0, I, true);
@@ -336,7 +324,7 @@ TEST(ImuGravity, DirectionFromTheAccelerometerAndRollPitchCheck) {
 // VO = the ground-truth poses at the frame times, every pair reliable.
 ImuCalibrationInput GroundTruthVo(const synth::SynthOptions& o, const synth::Trajectory& traj) {
   ImuCalibrationInput in;
-  in.imu = ToSamples(synth::SimulateImu(traj, o));
+  in.imu = ToSessionSamples(synth::SimulateImu(traj, o));
   for (int i = 0; i < o.frames; ++i) in.poses.push_back({i / o.fps, traj.WorldFromCam(i / o.fps)});
   in.reliable.assign(in.poses.size() - 1, true);
   return in;
@@ -347,7 +335,7 @@ double GravityErrorDeg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
 }
 
 TEST(ImuCalibration, RecoversGyroBiasGravityAndVelocities) {
-  synth::SynthOptions o = NoiseFree(300);  // 10 s: four windows
+  synth::SynthOptions o = NoiseFreeImuOptions(300);  // 10 s: four windows
   o.gyro_noise = 2e-4;
   o.accel_noise = 2e-3;
   o.gyro_bias = 3e-3;
@@ -383,7 +371,7 @@ TEST(ImuCalibration, RecoversGyroBiasGravityAndVelocities) {
 
 // VO with a little noise per pose (0.01 deg, 1 mm): the bias within 15%, gravity within 1 deg.
 TEST(ImuCalibration, NoisyVo) {
-  synth::SynthOptions o = NoiseFree(300);
+  synth::SynthOptions o = NoiseFreeImuOptions(300);
   o.gyro_noise = 2e-4;
   o.accel_noise = 2e-3;
   o.gyro_bias = 3e-3;
@@ -413,7 +401,7 @@ TEST(ImuCalibration, NoisyVo) {
 }
 
 TEST(ImuCalibration, MountedImuAndAccelerometerOnly) {
-  const synth::SynthOptions o = NoiseFree(150);
+  const synth::SynthOptions o = NoiseFreeImuOptions(150);
   const synth::Trajectory traj(o);
   ImuCalibrationInput in = GroundTruthVo(o, traj);
   in.cam_from_imu = Mount();
@@ -439,7 +427,7 @@ TEST(ImuCalibration, MountedImuAndAccelerometerOnly) {
 }
 
 TEST(ImuCalibration, UnreliableWindowBorrowsFromItsNeighbour) {
-  synth::SynthOptions o = NoiseFree(300);
+  synth::SynthOptions o = NoiseFreeImuOptions(300);
   o.gyro_bias = 3e-3;
   const synth::Trajectory traj(o);
   ImuCalibrationInput in = GroundTruthVo(o, traj);

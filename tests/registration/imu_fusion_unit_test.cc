@@ -11,6 +11,7 @@
 #include "stages/registration/imu_odometry.h"
 #include "stages/registration/pair_vote.h"
 #include "stages/registration/register_3d.h"
+#include "tests/support/synth_imu.h"
 
 namespace recon {
 namespace {
@@ -18,9 +19,7 @@ namespace {
 constexpr double kPi = 3.14159265358979323846;
 constexpr double kFps = 30;
 
-double AngleDeg(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
-  return Eigen::AngleAxisd(a.transpose() * b).angle() * 180 / kPi;
-}
+using test::RotationErrorDeg;
 
 // A session with the synthetic IMU (noise off, gyro bias on, no accelerometer bias) and the camera
 // poses of its frames in the first camera's frame (the chain's world).
@@ -69,7 +68,7 @@ TEST(ImuOdometryTest, CalibratesTheGyroBiasFromTrustedPairsAndPredictsThePairs) 
         ASSERT_TRUE(last.ok) << k << ": " << last.reason;
         const Eigen::Isometry3d truth = f.poses[k - 1].inverse() * f.poses[k];
         worst_t = std::max(worst_t, (last.T_i_j.translation() - truth.translation()).norm());
-        worst_r = std::max(worst_r, AngleDeg(last.T_i_j.linear(), truth.linear()));
+        worst_r = std::max(worst_r, RotationErrorDeg(last.T_i_j.linear(), truth.linear()));
       }
     }
     odo.AddFrame(f.times[k], f.poses[k], f.poses[k], k > 0, last);
@@ -105,9 +104,9 @@ TEST(ImuOdometryTest, BridgesOneSecondWithoutVisionWithinThreeCentimetres) {
   }
   const double error = (chain.translation() - f.poses[kVisionUntil + 30].translation()).norm();
   std::printf("after 1 s on the IMU: %.4f m, %.4f deg\n", error,
-              AngleDeg(chain.linear(), f.poses[kVisionUntil + 30].linear()));
+              RotationErrorDeg(chain.linear(), f.poses[kVisionUntil + 30].linear()));
   EXPECT_LT(error, 0.03) << "m after 1 s on the IMU";
-  EXPECT_LT(AngleDeg(chain.linear(), f.poses[kVisionUntil + 30].linear()), 0.1);
+  EXPECT_LT(RotationErrorDeg(chain.linear(), f.poses[kVisionUntil + 30].linear()), 0.1);
 }
 
 TEST(ImuOdometryTest, NoGyroGivesNoEstimateWithAReason) {
@@ -172,7 +171,7 @@ TEST(PairVoteTest, AgreeingImuVotesButAddsNoInformationToVision) {
   EXPECT_NEAR(d.vote.information(0, 0), 3e4, 1e-3);
   EXPECT_NEAR(d.vote.information(4, 4), 3e4, 1e-3);
   EXPECT_NEAR(d.vote.T_i_j.translation().x(), (0.020 * 1e4 + 0.021 * 2e4) / 3e4, 1e-5);
-  EXPECT_LT(AngleDeg(d.vote.T_i_j.linear(), Moved(0, 1.0).linear()), 1e-4);
+  EXPECT_LT(RotationErrorDeg(d.vote.T_i_j.linear(), Moved(0, 1.0).linear()), 1e-4);
 }
 
 TEST(PairVoteTest, VisionFailureLeavesTheImuAloneAndUntrusted) {

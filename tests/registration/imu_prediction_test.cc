@@ -8,29 +8,17 @@
 
 #include "pipeline/synth/synth.h"
 #include "stages/registration/imu_prediction.h"
+#include "tests/support/synth_imu.h"
 
 namespace recon {
 namespace {
 
+using test::RotationErrorDeg;
+using test::ToSessionSamples;
+
+using test::NoiseFreeImuOptions;
+
 constexpr double kPi = 3.14159265358979323846;
-
-synth::SynthOptions NoiseFree() {
-  synth::SynthOptions o;
-  o.frames = 150;       // 5 s
-  o.lap_duration = 10;  // handheld walking pace
-  o.gyro_noise = o.accel_noise = o.gyro_bias = o.accel_bias = 0;
-  return o;
-}
-
-std::vector<ImuSample> ToSamples(const std::vector<synth::ImuSample>& in) {
-  std::vector<ImuSample> out;
-  for (const synth::ImuSample& s : in) out.push_back({s.t, s.gyro, s.accel});
-  return out;
-}
-
-double RotationErrorDeg(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
-  return Eigen::AngleAxisd(a.transpose() * b).angle() * 180 / kPi;
-}
 
 Eigen::Isometry3d Relative(const synth::Trajectory& traj, double t_i, double t_j) {
   return traj.WorldFromCam(t_i).inverse() * traj.WorldFromCam(t_j);
@@ -54,9 +42,9 @@ PoseError Compare(const Eigen::Isometry3d& est, const Eigen::Isometry3d& truth) 
 }
 
 TEST(ImuPrediction, IntegrateGyroMatchesGroundTruthOverOneSecond) {
-  const synth::SynthOptions o = NoiseFree();
+  const synth::SynthOptions o = NoiseFreeImuOptions();
   const synth::Trajectory traj(o);
-  const std::vector<ImuSample> imu = ToSamples(synth::SimulateImu(traj, o));
+  const std::vector<ImuSample> imu = ToSessionSamples(synth::SimulateImu(traj, o));
   double worst = 0;
   // Ends on samples and between them (interpolated).
   for (double t0 : {0.0, 1.0, 1.0123, 2.4567}) {
@@ -71,9 +59,9 @@ TEST(ImuPrediction, IntegrateGyroMatchesGroundTruthOverOneSecond) {
 }
 
 TEST(ImuPrediction, PredictsGroundTruthMotionOverAFrameAndHalfASecond) {
-  const synth::SynthOptions o = NoiseFree();
+  const synth::SynthOptions o = NoiseFreeImuOptions();
   const synth::Trajectory traj(o);
-  const std::vector<ImuSample> imu = ToSamples(synth::SimulateImu(traj, o));
+  const std::vector<ImuSample> imu = ToSessionSamples(synth::SimulateImu(traj, o));
   for (double span : {1.0 / 30, 0.5}) {
     PoseError worst{0, 0};
     double worst_velocity = 0;
@@ -96,11 +84,11 @@ TEST(ImuPrediction, PredictsGroundTruthMotionOverAFrameAndHalfASecond) {
 }
 
 TEST(ImuPrediction, KnownBiasesInTheStateAreRemoved) {
-  synth::SynthOptions o = NoiseFree();
+  synth::SynthOptions o = NoiseFreeImuOptions();
   o.gyro_bias = 2e-3;
   o.accel_bias = 2e-2;
   const synth::Trajectory traj(o);
-  const std::vector<ImuSample> imu = ToSamples(synth::SimulateImu(traj, o));
+  const std::vector<ImuSample> imu = ToSessionSamples(synth::SimulateImu(traj, o));
   const double t_i = 1.3, t_j = 2.3;
   ImuState state = GroundTruthState(traj, t_i);
   const Eigen::Isometry3d truth = Relative(traj, t_i, t_j);
@@ -123,9 +111,9 @@ TEST(ImuPrediction, KnownBiasesInTheStateAreRemoved) {
 }
 
 TEST(ImuPrediction, WithoutGyroTheFallbackRotationIsUsed) {
-  const synth::SynthOptions o = NoiseFree();
+  const synth::SynthOptions o = NoiseFreeImuOptions();
   const synth::Trajectory traj(o);
-  std::vector<ImuSample> imu = ToSamples(synth::SimulateImu(traj, o));
+  std::vector<ImuSample> imu = ToSessionSamples(synth::SimulateImu(traj, o));
   for (ImuSample& s : imu) s.gyro.setZero();  // an accelerometer-only session
   const double t_i = 2.0, t_j = 2.0 + 1.0 / 30;
   const Eigen::Isometry3d truth = Relative(traj, t_i, t_j);
@@ -143,9 +131,9 @@ TEST(ImuPrediction, WithoutGyroTheFallbackRotationIsUsed) {
 }
 
 TEST(ImuPrediction, InsufficientCoverageIsNotOk) {
-  const synth::SynthOptions o = NoiseFree();
+  const synth::SynthOptions o = NoiseFreeImuOptions();
   const synth::Trajectory traj(o);
-  const std::vector<ImuSample> imu = ToSamples(synth::SimulateImu(traj, o));
+  const std::vector<ImuSample> imu = ToSessionSamples(synth::SimulateImu(traj, o));
   const double last = imu.back().t;
   const ImuState state = GroundTruthState(traj, 1.0);
   const Eigen::Isometry3d I = Eigen::Isometry3d::Identity();
@@ -164,7 +152,7 @@ TEST(ImuPrediction, InsufficientCoverageIsNotOk) {
 // trajectory: gyro = R_ci^T w_cam, accel = R_world_imu^T (a_imu - g) with the IMU origin's
 // acceleration by central differences.
 TEST(ImuPrediction, AccountsForTheExtrinsic) {
-  const synth::SynthOptions o = NoiseFree();
+  const synth::SynthOptions o = NoiseFreeImuOptions();
   const synth::Trajectory traj(o);
   Eigen::Isometry3d cam_from_imu = Eigen::Isometry3d::Identity();
   cam_from_imu.linear() = (Eigen::AngleAxisd(kPi / 2, Eigen::Vector3d::UnitZ()) *
@@ -217,9 +205,9 @@ TEST(ImuPrediction, GravityInCameraWhileWalkingIsGravityLessTheMeanAcceleration)
   // Walking round the loop accelerates the camera (centripetally, ~0.3 m/s^2 at this pace), which no
   // window averages away: the estimate is R_cam0_world (g - mean a), the rotation during the window
   // undone by the gyro. Checked against that, and its angle to true gravity reported.
-  const synth::SynthOptions o = NoiseFree();
+  const synth::SynthOptions o = NoiseFreeImuOptions();
   const synth::Trajectory traj(o);
-  const std::vector<ImuSample> imu = ToSamples(synth::SimulateImu(traj, o));
+  const std::vector<ImuSample> imu = ToSessionSamples(synth::SimulateImu(traj, o));
   const auto angle_deg = [](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
     return std::acos(std::min(1.0, a.normalized().dot(b.normalized()))) * 180 / kPi;
   };
