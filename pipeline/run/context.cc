@@ -49,4 +49,16 @@ std::vector<StageStats> RunContext::AllStats() const {
   return out;
 }
 
+void RunContext::AddFrameSeconds(const std::string& stage, size_t frame, double seconds) {
+  std::lock_guard<std::mutex> lock(frame_seconds_mutex_);
+  std::vector<double>& v = frame_seconds_[stage];
+  if (v.size() <= frame) v.resize(frame + 1, 0.0);
+  v[frame] += seconds;
+}
+
+std::map<std::string, std::vector<double>> RunContext::FrameSeconds() const {
+  std::lock_guard<std::mutex> lock(frame_seconds_mutex_);
+  return frame_seconds_;
+}
+
 }  // namespace recon

@@ -60,6 +60,12 @@ class RunContext {
   std::vector<StageStats> AllStats() const;
   std::mutex& stats_mutex() const { return stats_mutex_; }
 
+  // Compute time spent on one frame's share of a stage's work in this run (timings.json): items
+  // computed for the frame, or the frame's step of a pass over the session. Thread-safe.
+  void AddFrameSeconds(const std::string& stage, size_t frame, double seconds);
+  // Per stage, seconds per frame index (frames without work in the stage have 0).
+  std::map<std::string, std::vector<double>> FrameSeconds() const;
+
  private:
   Cache* cache_;
   Logger* log_;
@@ -69,6 +75,8 @@ class RunContext {
   std::unique_ptr<Arena> arena_;
   mutable std::mutex stats_mutex_;
   std::vector<std::unique_ptr<StageStats>> stats_;
+  mutable std::mutex frame_seconds_mutex_;
+  std::map<std::string, std::vector<double>> frame_seconds_;
 };
 
 }  // namespace recon

@@ -25,6 +25,8 @@ struct ItemStageDef {
   int version = 1;                                     // bump when results change for equal inputs
   std::vector<StageKey> keys;                          // one per item
   std::vector<std::string> labels;                     // one per item, for messages ("frame 12")
+  std::vector<size_t> frames;                          // optional, one per item: the frame whose share
+                                                       // of the work the item is (timings.json)
   std::function<T(size_t)> compute;                    // may call upstream stages' Get()
   std::function<void(const T&, EntryWriter*)> save;    // files + meta of the entry
   std::function<T(const CacheEntry&)> load;            // inverse of save; throws if undecodable
@@ -71,7 +73,8 @@ class ItemStage {
         } catch (const InputError& e) {
           failures_[i] = e.what();
         }
-        AddSeconds(&compute_seconds, t0);
+        const double dt = AddSeconds(&compute_seconds, t0);
+        if (i < def_.frames.size()) ctx_->AddFrameSeconds(def_.stage, def_.frames[i], dt);
         progress.Tick();
       });
     }
@@ -134,11 +137,12 @@ class ItemStage {
     return value;
   }
 
-  static void AddSeconds(std::atomic<double>* total, std::chrono::steady_clock::time_point t0) {
+  static double AddSeconds(std::atomic<double>* total, std::chrono::steady_clock::time_point t0) {
     const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     double cur = total->load();
     while (!total->compare_exchange_weak(cur, cur + dt)) {
     }
+    return dt;
   }
 
   void Store(size_t i, const T& value, bool replace) const {

@@ -224,6 +224,9 @@ RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const Co
     const std::vector<StageStats> stats = ctx.AllStats();
     for (const StageStats& s : stats) m["stages"].push_back(StageStatsToJson(s));
     if (status == "ok") {
+      CreateDirectories(result.run_dir);
+      WriteFileAtomic(result.run_dir / "timings.json", FrameTimingsToJson(ctx.FrameSeconds(), session.frames.size()).dump() + "\n");
+      m["outputs"]["timings"] = "timings.json";
       WriteRunManifest(result.run_dir, m);
       WriteFileAtomic(result.run_dir / "config.yaml", loader.EmitYaml());
     } else {

@@ -2,6 +2,8 @@
 
 #include <fmt/format.h>
 
+#include <cmath>
+
 #include "pipeline/core/error.h"
 #include "pipeline/core/fs.h"
 
@@ -16,6 +18,25 @@ nlohmann::json StageStatsToJson(const StageStats& s) {
           {"compute_seconds", s.compute_seconds},            {"digest", s.digest},
           {"keys", s.keys},        {"labels", s.labels},     {"failures", failures},
           {"summary", s.summary}};
+}
+
+nlohmann::json FrameTimingsToJson(const std::map<std::string, std::vector<double>>& seconds, size_t frames) {
+  auto ms = [](double s) { return std::round(s * 1e6) / 1e3; };  // microsecond resolution
+  std::vector<double> total(frames, 0.0);
+  nlohmann::json stages = nlohmann::json::object();
+  for (const auto& [stage, per_frame] : seconds) {
+    nlohmann::json row = nlohmann::json::array();
+    for (size_t f = 0; f < frames; ++f) {
+      const double s = f < per_frame.size() ? per_frame[f] : 0.0;
+      total[f] += s;
+      row.push_back(ms(s));
+    }
+    stages[stage] = std::move(row);
+  }
+  nlohmann::json all = nlohmann::json::array();
+  for (double s : total) all.push_back(ms(s));
+  return {{"unit", "ms of compute per frame (thread time)"}, {"frames", frames}, {"stages", std::move(stages)},
+          {"total", std::move(all)}};
 }
 
 std::string FormatStageTable(const std::vector<StageStats>& stats, double total_seconds) {

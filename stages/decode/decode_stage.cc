@@ -2,6 +2,8 @@
 
 #include <fmt/format.h>
 
+#include <chrono>
+
 #include "pipeline/core/error.h"
 #include "pipeline/core/image_io.h"
 
@@ -54,11 +56,13 @@ DecodeStage::DecodeStage(RunContext* ctx, const SessionInfo& session, const Deco
   def.version = kVersion;
   def.keys.resize(n);
   def.labels.resize(n);
+  def.frames.resize(n);
   // The camera matters to a frame's result only through undistortion (and the size check).
   const bool undistorts = options.undistort && session.intrinsics.HasDistortion();
   const std::string camera = undistorts ? CameraText(session.intrinsics)
                                         : fmt::format("{}x{}", session.intrinsics.width, session.intrinsics.height);
   ctx->ParallelFor(n, [&](size_t i) {
+    const auto t0 = std::chrono::steady_clock::now();
     const FrameRecord& f = session.frames[i];
     // What one frame's decoding depends on: its two files' content and how they are interpreted.
     // (Frame selection, association tolerance and the bad-frame policy do not change a frame's result.)
@@ -75,6 +79,8 @@ DecodeStage::DecodeStage(RunContext* ctx, const SessionInfo& session, const Deco
     }
     def.keys[i] = MakeKey(b);
     def.labels[i] = fmt::format("frame {} ({})", i, f.rgb);
+    def.frames[i] = i;
+    ctx->AddFrameSeconds(kName, i, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   });
   def.compute = [this](size_t i) { return decoder_.Decode(session_->frames[i]); };
   def.save = SaveFrame;

@@ -21,6 +21,7 @@ DepthFilterStage::DepthFilterStage(RunContext* ctx, const DecodeStage& decode, c
       b.Options(canonical).Input("decode", decode.key(frame));
       def.keys.push_back(MakeKey(b));
       def.labels.push_back(fmt::format("frame {}", frame));
+      def.frames.push_back(frame);
     }
   }
   std::vector<size_t> frames = decode.good_frames();

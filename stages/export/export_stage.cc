@@ -271,6 +271,7 @@ void ExportStage::FuseFrames(const Intrinsics& K, TsdfVolume* volume, OctoMapBui
     if (on) what += (what.empty() ? "" : "+") + std::string(name);
   Progress progress(&ctx_->log(), "export " + what, frames_.size());
   for (const Frame& f : frames_) {
+    const auto t0 = std::chrono::steady_clock::now();
     const cv::Mat depth = depth_->Depth(f.index);
     const cv::Mat colour = decode_->Colour(f.index);
     // The builders are independent and each sees the frames in order: side by side, deterministic.
@@ -286,6 +287,7 @@ void ExportStage::FuseFrames(const Intrinsics& K, TsdfVolume* volume, OctoMapBui
             AddFramePoints(depth, colour, K, f.world_from_cam, config_.export_options.cloud_pixel_stride,
                            config_.export_options.cloud_voxel, config_.tsdf.max_depth, &cloud->cells, &cloud->order);
         });
+    ctx_->AddFrameSeconds(kName, f.index, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
     progress.Tick();
   }
 }

@@ -25,6 +25,7 @@ CloudStage::CloudStage(RunContext* ctx, const DecodeStage& decode, const DepthFi
     b.Options(canonical).Value("camera", camera).Input("colour", decode.key(frame)).Input("depth", depth.key(frame));
     def.keys.push_back(MakeKey(b));
     def.labels.push_back(fmt::format("frame {}", frame));
+    def.frames.push_back(frame);
   }
   def.compute = [this](size_t i) {
     const size_t frame = frames_[i];

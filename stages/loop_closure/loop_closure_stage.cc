@@ -125,12 +125,20 @@ Vocabulary LoopClosureStage::GetVocabulary() {
 std::vector<LoopClosureStage::Candidate> LoopClosureStage::ListCandidates(const Vocabulary& vocabulary) {
   const size_t n = keyframes_.size();
   std::vector<BowVector> bow(n);
-  ctx_->ParallelFor(n, [&](size_t k) { bow[k] = vocabulary.Transform(features_->Get(keyframes_[k]).descriptors); });
+  auto since = [](std::chrono::steady_clock::time_point t0) {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  };
+  ctx_->ParallelFor(n, [&](size_t k) {
+    const auto t0 = std::chrono::steady_clock::now();
+    bow[k] = vocabulary.Transform(features_->Get(keyframes_[k]).descriptors);
+    ctx_->AddFrameSeconds(kName, keyframes_[k], since(t0));
+  });
   BowDatabase db(&vocabulary);
   std::vector<Candidate> out;
   size_t eligible = 0;  // keyframes [0, eligible) are far enough in time from the query
   const double cos_limit = std::cos(options_.spatial_angle * M_PI / 180.0);
   for (size_t q = 0; q < n; ++q) {
+    const auto t0 = std::chrono::steady_clock::now();
     const double tq = session_->frames[keyframes_[q]].t;
     while (eligible < q && tq - session_->frames[keyframes_[eligible]].t >= options_.min_time_gap) {
       db.Add(static_cast<int>(eligible), bow[eligible]);
@@ -163,6 +171,7 @@ std::vector<LoopClosureStage::Candidate> LoopClosureStage::ListCandidates(const 
                      [](const Candidate& a, const Candidate& c) { return a.bow_score > c.bow_score; });
     if (list.size() > static_cast<size_t>(options_.max_candidates)) list.resize(options_.max_candidates);
     out.insert(out.end(), list.begin(), list.end());
+    ctx_->AddFrameSeconds(kName, keyframes_[q], since(t0));
   }
   return out;
 }
@@ -225,6 +234,7 @@ void LoopClosureStage::Run() {
     if (clouds_->Has(fi) && clouds_->Has(fj)) kb.Input("cloud_i", clouds_->key(fi)).Input("cloud_j", clouds_->key(fj));
     def.keys.push_back(MakeKey(kb));
     def.labels.push_back(fmt::format("loop {}-{}", fi, fj));
+    def.frames.push_back(fj);
   }
   def.compute = [&](size_t k) { return Verify(candidates[k], def.keys[k].digest.low); };
   def.save = [](const Edge& e, EntryWriter* w) { w->SetMeta(EdgeToJson(e)); };

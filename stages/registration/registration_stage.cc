@@ -128,6 +128,7 @@ Edge RegistrationStage::Pair(size_t a, size_t b, const std::optional<PosePredict
   Edge edge = GetOrCompute<Edge>(
       ctx_, kName, kVersion, key,
       [&]() {
+        const auto t0 = std::chrono::steady_clock::now();
         nlohmann::json timing = {{"pair", label}};
         Edge e2d;
         if (options_.mode != "3d" || !with_3d) {
@@ -161,6 +162,8 @@ Edge RegistrationStage::Pair(size_t a, size_t b, const std::optional<PosePredict
         selected.j = fj;
         selected.t_i = session_->frames[frames[a]].t;
         selected.t_j = session_->frames[frames[b]].t;
+        ctx_->AddFrameSeconds(kName, frames[b],
+                              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
         return selected;
       },
       [](const Edge& e, EntryWriter* w) { w->SetMeta(EdgeToJson(e)); },

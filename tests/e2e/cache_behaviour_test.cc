@@ -38,6 +38,39 @@ TEST_F(CacheBehaviourTest, SecondRunIsAllHits) {
   }
 }
 
+// timings.json gives each frame its share of the compute, and a cache hit costs the frame nothing
+// but the decode stage's hashing of its input files.
+TEST_F(CacheBehaviourTest, TimingsAttributeComputeToFrames) {
+  auto timings = [&] {
+    return nlohmann::json::parse(ReadFileOrDie(work_.path() / "runs" / "desk" / "timings.json"));
+  };
+  ASSERT_EQ(Run().exit_code, 0);
+  const auto cold = timings();
+  ASSERT_EQ(cold["frames"], 9);
+  for (const char* stage : {"decode", "depth_filter", "features", "features_3d", "registration", "export"}) {
+    ASSERT_TRUE(cold["stages"].contains(stage)) << stage;
+    ASSERT_EQ(cold["stages"][stage].size(), 9u) << stage;
+    for (size_t f = 0; f < 9; ++f) {
+      const double ms = cold["stages"][stage][f];
+      // The first frame starts the chain of pairs: no registration work is its own.
+      if (std::string(stage) == "registration" && f == 0) EXPECT_EQ(ms, 0.0);
+      else EXPECT_GT(ms, 0.0) << stage << " frame " << f;
+    }
+  }
+  for (size_t f = 0; f < 9; ++f) {
+    double sum = 0;
+    for (const auto& [stage, row] : cold["stages"].items()) sum += row[f].get<double>();
+    EXPECT_NEAR(cold["total"][f].get<double>(), sum, 0.01) << f;
+  }
+  ASSERT_EQ(Run().exit_code, 0);
+  const auto warm = timings();
+  for (const char* stage : {"depth_filter", "features", "features_3d", "registration", "export"}) {
+    if (!warm["stages"].contains(stage)) continue;  // no frame had any work in the stage
+    for (size_t f = 0; f < 9; ++f) EXPECT_EQ(warm["stages"][stage][f].get<double>(), 0.0) << stage << " frame " << f;
+  }
+  for (size_t f = 0; f < 9; ++f) EXPECT_GT(warm["stages"]["decode"][f].get<double>(), 0.0) << "hashing frame " << f;
+}
+
 TEST_F(CacheBehaviourTest, FilterOptionRecomputesFilterButNotDecode) {
   ASSERT_EQ(Run().exit_code, 0);
   const auto a = RunJson(work_.path(), "desk");
