@@ -4,6 +4,7 @@
 
 #include <tbb/parallel_invoke.h>
 
+#include <algorithm>
 #include <chrono>
 #include <memory>
 #include <unordered_map>
@@ -270,25 +271,60 @@ void ExportStage::FuseFrames(const Intrinsics& K, TsdfVolume* volume, OctoMapBui
                                  std::pair{cloud != nullptr, "cloud"}})
     if (on) what += (what.empty() ? "" : "+") + std::string(name);
   Progress progress(&ctx_->log(), "export " + what, frames_.size());
-  for (const Frame& f : frames_) {
-    const auto t0 = std::chrono::steady_clock::now();
-    const cv::Mat depth = depth_->Depth(f.index);
-    const cv::Mat colour = decode_->Colour(f.index);
-    // The builders are independent and each sees the frames in order: side by side, deterministic.
+  // Frames go through in chunks, three tasks side by side: the OctoMap (single-threaded) over the
+  // chunk's frames, the TSDF (parallel inside) and the cloud over the same frames, and the loading of
+  // the next chunk. Each builder still sees the frames in order, so the result is deterministic; one
+  // join per chunk instead of per frame keeps both cores busy (per frame, the OctoMap's ray casting
+  // and the TSDF took turns). Memory: two chunks of depth + colour.
+  constexpr size_t kChunk = 8;
+  struct Loaded {
+    cv::Mat depth, colour;
+    double seconds = 0;  // load + this frame's builder steps (thread time), for timings.json
+  };
+  using Clock = std::chrono::steady_clock;
+  auto since = [](Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); };
+  auto load = [&](size_t begin, std::vector<Loaded>* out) {
+    const size_t end = std::min(frames_.size(), begin + kChunk);
+    out->assign(end > begin ? end - begin : 0, Loaded{});
+    for (size_t k = begin; k < end; ++k) {
+      const auto t0 = Clock::now();
+      Loaded& l = (*out)[k - begin];
+      l.depth = depth_->Depth(frames_[k].index);
+      l.colour = decode_->Colour(frames_[k].index);
+      l.seconds = since(t0);
+    }
+  };
+  std::vector<Loaded> current, next;
+  load(0, &current);
+  for (size_t begin = 0; begin < frames_.size(); begin += kChunk) {
+    std::vector<double> octomap_seconds(current.size(), 0.0);
     tbb::parallel_invoke(
         [&] {
-          if (volume) volume->Integrate(depth, colour, K, f.world_from_cam);
+          if (!octomap) return;
+          for (size_t k = 0; k < current.size(); ++k) {
+            const auto t0 = Clock::now();
+            octomap->Insert(current[k].depth, current[k].colour, K, frames_[begin + k].world_from_cam);
+            octomap_seconds[k] = since(t0);
+          }
         },
         [&] {
-          if (octomap) octomap->Insert(depth, colour, K, f.world_from_cam);
+          for (size_t k = 0; k < current.size(); ++k) {
+            const auto t0 = Clock::now();
+            const Frame& f = frames_[begin + k];
+            if (volume) volume->Integrate(current[k].depth, current[k].colour, K, f.world_from_cam);
+            if (cloud)
+              AddFramePoints(current[k].depth, current[k].colour, K, f.world_from_cam,
+                             config_.export_options.cloud_pixel_stride, config_.export_options.cloud_voxel,
+                             config_.tsdf.max_depth, &cloud->cells, &cloud->order);
+            current[k].seconds += since(t0);
+          }
         },
-        [&] {
-          if (cloud)
-            AddFramePoints(depth, colour, K, f.world_from_cam, config_.export_options.cloud_pixel_stride,
-                           config_.export_options.cloud_voxel, config_.tsdf.max_depth, &cloud->cells, &cloud->order);
-        });
-    ctx_->AddFrameSeconds(kName, f.index, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
-    progress.Tick();
+        [&] { load(begin + kChunk, &next); });
+    for (size_t k = 0; k < current.size(); ++k) {
+      ctx_->AddFrameSeconds(kName, frames_[begin + k].index, current[k].seconds + octomap_seconds[k]);
+      progress.Tick();
+    }
+    std::swap(current, next);
   }
 }
 

@@ -3,12 +3,14 @@
 #include <octomap/ColorOcTree.h>
 #include <octomap/OcTree.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <sstream>
 #include <stdexcept>
 #include <unordered_map>
 #include <utility>
+#include <vector>
 
 namespace recon {
 
@@ -85,6 +87,71 @@ Eigen::Vector2d Normalised(const Intrinsics& k, double u, double v) {
   return {x, y};
 }
 
+// A set of octree keys for one frame's update: open addressing over packed 48-bit keys, cleared in
+// O(1) by a generation stamp, its memory kept from frame to frame (OctoMap's KeySet allocates a node
+// per key: ~40% of the insertion's time went to malloc, free and rehashing).
+class FrameKeySet {
+ public:
+  void Clear() {
+    if (++generation_ == 0) {  // the stamps wrapped around: forget every slot once
+      std::fill(stamps_.begin(), stamps_.end(), 0u);
+      generation_ = 1;
+    }
+    size_ = 0;
+  }
+  // True when the key was not in the set yet.
+  bool Insert(const octomap::OcTreeKey& key) {
+    if (2 * (size_ + 1) > slots_.size()) Grow();
+    return Place(Pack(key));
+  }
+  bool Contains(const octomap::OcTreeKey& key) const {
+    if (slots_.empty()) return false;
+    const uint64_t packed = Pack(key);
+    for (size_t i = Slot(packed);; i = (i + 1) & mask_) {
+      if (stamps_[i] != generation_) return false;
+      if (slots_[i] == packed) return true;
+    }
+  }
+
+ private:
+  static uint64_t Pack(const octomap::OcTreeKey& k) {
+    return uint64_t{k[0]} | (uint64_t{k[1]} << 16) | (uint64_t{k[2]} << 32);
+  }
+  size_t Slot(uint64_t packed) const { return static_cast<size_t>((packed * 0x9E3779B97F4A7C15ULL) >> shift_); }
+  bool Place(uint64_t packed) {
+    for (size_t i = Slot(packed);; i = (i + 1) & mask_) {
+      if (stamps_[i] != generation_) {
+        stamps_[i] = generation_;
+        slots_[i] = packed;
+        ++size_;
+        return true;
+      }
+      if (slots_[i] == packed) return false;
+    }
+  }
+  void Grow() {
+    std::vector<uint64_t> old_slots = std::move(slots_);
+    std::vector<uint32_t> old_stamps = std::move(stamps_);
+    const uint32_t old_generation = generation_;
+    const size_t capacity = old_slots.empty() ? (size_t{1} << 16) : 2 * old_slots.size();
+    slots_.assign(capacity, 0);
+    stamps_.assign(capacity, 0);
+    mask_ = capacity - 1;
+    shift_ = 64;
+    for (size_t c = capacity; c > 1; c >>= 1) --shift_;
+    generation_ = 1;
+    size_ = 0;
+    for (size_t i = 0; i < old_slots.size(); ++i)
+      if (old_stamps[i] == old_generation) Place(old_slots[i]);
+  }
+
+  std::vector<uint64_t> slots_;
+  std::vector<uint32_t> stamps_;
+  uint32_t generation_ = 1;
+  size_t size_ = 0, mask_ = 0;
+  int shift_ = 64;
+};
+
 }  // namespace
 
 struct OctoMapBuilder::Trees {
@@ -112,6 +179,20 @@ struct OctoMapBuilder::Trees {
   Intrinsics sampled_camera;
   int frames = 0;
   size_t rays = 0;
+  // One frame's update, reused: the cells rays pass through and the endpoint cells.
+  octomap::KeyRay ray;
+  FrameKeySet free_set, occupied_set;
+  std::vector<octomap::OcTreeKey> free_list, occupied_list;
+  // Leaves are updated lazily (inner nodes and pruning skipped: a third of the insertion's time);
+  // Settle() brings the inner nodes up to date and prunes before anything reads the tree. Leaf
+  // values do not depend on it, and a fully pruned tree is unique for given leaves.
+  bool settled = true;
+  void Settle() {
+    if (settled) return;
+    tree.updateInnerOccupancy();
+    tree.prune();
+    settled = true;
+  }
 };
 
 OctoMapBuilder::OctoMapBuilder(const OctoMapOptions& options) : options_(options) {
@@ -153,21 +234,49 @@ void OctoMapBuilder::Insert(const cv::Mat& depth, const cv::Mat& bgr, const Intr
   if (!t.tree.coordToKeyChecked(origin, origin_key))
     throw std::invalid_argument("OctoMapBuilder::Insert: the camera centre is outside the octree's range");
 
-  octomap::KeySet free_keys, occupied_keys;
-  if (options_.discretize)
+  // The cells to update: OctoMap's computeUpdate (without a bounding box), with reusable sets. A
+  // measurement within max_range clears the cells up to its endpoint and marks the endpoint's cell
+  // occupied; a longer one clears along its ray up to max_range. Occupied wins over free.
+  t.free_set.Clear();
+  t.occupied_set.Clear();
+  t.free_list.clear();
+  t.occupied_list.clear();
+  auto add_free = [&](const octomap::point3d& end) {
+    if (!t.tree.computeRayKeys(origin, end, t.ray)) return;
+    for (const octomap::OcTreeKey& key : t.ray)
+      if (t.free_set.Insert(key)) t.free_list.push_back(key);
+  };
+  if (options_.discretize) {
+    octomap::KeySet free_keys, occupied_keys;
     t.tree.computeDiscreteUpdate(cloud, origin, free_keys, occupied_keys, options_.max_range);
-  else
-    t.tree.computeUpdate(cloud, origin, free_keys, occupied_keys, options_.max_range);
-  // A KeySet iterates in the same order for the same insertions; the final tree would not depend on
-  // the order anyway (one update per voxel per frame, and every update path is pruned bottom-up).
-  // Updates are not lazy, so the tree stays pruned and its inner nodes current.
-  for (const octomap::OcTreeKey& key : free_keys) t.tree.updateNode(key, false);
-  for (const octomap::OcTreeKey& key : occupied_keys) t.tree.updateNode(key, true);
+    for (const octomap::OcTreeKey& key : free_keys) t.free_list.push_back(key);
+    for (const octomap::OcTreeKey& key : occupied_keys)
+      if (t.occupied_set.Insert(key)) t.occupied_list.push_back(key);
+  } else {
+    const double max_range = options_.max_range;
+    for (size_t i = 0; i < cloud.size(); ++i) {
+      const octomap::point3d& p = cloud[i];
+      if (max_range < 0.0 || (p - origin).norm() <= max_range) {
+        add_free(p);
+        octomap::OcTreeKey key;
+        if (t.tree.coordToKeyChecked(p, key) && t.occupied_set.Insert(key)) t.occupied_list.push_back(key);
+      } else {
+        const octomap::point3d direction = (p - origin).normalized();
+        add_free(origin + direction * static_cast<float>(max_range));
+      }
+    }
+  }
+  // Every cell gets one update per frame, so the order of the updates does not matter (and it is
+  // the same for the same input anyway). Lazy: see Trees::Settle.
+  t.settled = false;
+  for (const octomap::OcTreeKey& key : t.free_list)
+    if (!t.occupied_set.Contains(key)) t.tree.updateNode(key, false, /*lazy_eval=*/true);
+  for (const octomap::OcTreeKey& key : t.occupied_list) t.tree.updateNode(key, true, /*lazy_eval=*/true);
   if (with_colour) {
     // Only endpoints that became occupied this frame (within max_range, inside the tree) add colour.
     for (size_t i = 0; i < cloud.size(); ++i) {
       octomap::OcTreeKey key;
-      if (!t.tree.coordToKeyChecked(cloud[i], key) || !occupied_keys.count(key)) continue;
+      if (!t.tree.coordToKeyChecked(cloud[i], key) || !t.occupied_set.Contains(key)) continue;
       ColourSum& sum = t.colours[key];
       sum.b += point_bgr[i][0];
       sum.g += point_bgr[i][1];
@@ -180,6 +289,7 @@ void OctoMapBuilder::Insert(const cv::Mat& depth, const cv::Mat& bgr, const Intr
 }
 
 std::string OctoMapBuilder::EncodeBt(size_t* nodes) const {
+  trees_->Settle();
   // The maximum-likelihood map without copying the tree (OctoMap's node copy constructor slices
   // derived node types): the binary format itself stores only free / occupied per leaf, so reading
   // it back gives the ML tree, which is then pruned and written again.
@@ -205,6 +315,7 @@ std::string OctoMapBuilder::EncodeBt(size_t* nodes) const {
 }
 
 std::string OctoMapBuilder::EncodeOt(size_t* nodes) const {
+  trees_->Settle();
   // Colours are derived data: every leaf is (re)coloured from the sums alone, so the file does not
   // depend on earlier calls. A pruned leaf holds many finest-level voxels and gets the mean over all
   // of them; integer sums make that independent of the order the hash maps are visited in. Pruning
@@ -231,6 +342,7 @@ std::string OctoMapBuilder::EncodeOt(size_t* nodes) const {
 }
 
 void OctoMapBuilder::ForEachLeaf(const std::function<void(const OctoLeaf&)>& visit) const {
+  trees_->Settle();
   const octomap::ColorOcTree& tree = trees_->tree;
   for (auto it = tree.begin_leafs(), end = tree.end_leafs(); it != end; ++it) {
     OctoLeaf leaf;
@@ -257,6 +369,7 @@ std::vector<Eigen::Vector3d> OctoMapBuilder::OccupiedVoxelCentres() const {
 }
 
 OctoMapStats OctoMapBuilder::Stats() const {
+  trees_->Settle();
   OctoMapStats s;
   s.frames = trees_->frames;
   s.rays = trees_->rays;

@@ -13,6 +13,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <map>
 #include <memory>
 #include <sstream>
 #include <unordered_set>
@@ -336,6 +337,62 @@ void ForEachCell(const Eigen::Vector3d& centre, double size, double res, F f) {
   const int n = static_cast<int>(std::lround(size / res));
   const Eigen::Vector3d corner = centre - Eigen::Vector3d::Constant(size / 2);
   for (int i = 0; i < n * n * n; ++i) f(corner + res * Eigen::Vector3d(i % n + 0.5, (i / n) % n + 0.5, i / (n * n) + 0.5));
+}
+
+// The builder (lazy updates, its own key sets) against OctoMap used the plain way: the same rays
+// through OcTree::insertPointCloud, non-lazy. Every finest-level cell must have the same state.
+TEST(OctoMapWriter, SameCellsAsOctoMapsOwnInsertion) {
+  const RoomMap& room = Room();
+  const OctoMapOptions o;
+  octomap::OcTree reference(o.resolution);
+  reference.setProbHit(o.prob_hit);
+  reference.setProbMiss(o.prob_miss);
+  reference.setClampingThresMin(o.clamp_min);
+  reference.setClampingThresMax(o.clamp_max);
+  reference.setOccupancyThres(o.occupancy_threshold);
+  synth::SynthOptions opts;
+  const synth::Trajectory trajectory(opts);
+  const Intrinsics K = opts.Camera();
+  const int frames = 60;  // as Room()
+  for (int i = 0; i < frames; ++i) {
+    const Eigen::Isometry3d world_from_cam = trajectory.WorldFromCam(trajectory.Duration() * i / frames);
+    cv::Mat bgr, depth;
+    synth::RenderFrame(room.scene, K, world_from_cam, &bgr, &depth);
+    const Eigen::Isometry3d map_from_cam = Eigen::Translation3d(kShift) * world_from_cam;
+    octomap::Pointcloud cloud;
+    for (int v = o.pixel_stride / 2; v < K.height; v += o.pixel_stride)
+      for (int u = o.pixel_stride / 2; u < K.width; u += o.pixel_stride) {
+        const float z = depth.at<float>(v, u);
+        if (!(z > 0) || !std::isfinite(z)) continue;
+        const Eigen::Vector3d p = map_from_cam * Eigen::Vector3d((u - K.cx) / K.fx * z, (v - K.cy) / K.fy * z, z);
+        cloud.push_back(static_cast<float>(p.x()), static_cast<float>(p.y()), static_cast<float>(p.z()));
+      }
+    const Eigen::Vector3d c = map_from_cam.translation();
+    reference.insertPointCloud(cloud, octomap::point3d(static_cast<float>(c.x()), static_cast<float>(c.y()),
+                                                       static_cast<float>(c.z())),
+                               o.max_range, /*lazy_eval=*/false, /*discretize=*/false);
+  }
+  reference.prune();
+  std::map<int64_t, bool> expected, actual;  // finest cell -> occupied
+  const double res = o.resolution;
+  for (auto it = reference.begin_leafs(), end = reference.end_leafs(); it != end; ++it) {
+    const octomap::point3d centre = it.getCoordinate();
+    const bool occupied = reference.isNodeOccupied(*it);
+    ForEachCell(Eigen::Vector3d(centre.x(), centre.y(), centre.z()), it.getSize(), res,
+                [&](const Eigen::Vector3d& cell) { expected[CellKey(cell, res)] = occupied; });
+  }
+  room.map.ForEachLeaf([&](const OctoLeaf& leaf) {
+    ForEachCell(leaf.centre, leaf.size, res, [&](const Eigen::Vector3d& cell) { actual[CellKey(cell, res)] = leaf.occupied; });
+  });
+  ASSERT_GT(expected.size(), 10000u);
+  size_t differ = 0;
+  for (const auto& [cell, occupied] : expected) {
+    const auto found = actual.find(cell);
+    if (found == actual.end() || found->second != occupied) ++differ;
+  }
+  EXPECT_EQ(actual.size(), expected.size());
+  EXPECT_EQ(differ, 0u) << "of " << expected.size() << " cells";
+  EXPECT_EQ(room.map.Stats().leaves, reference.getNumLeafNodes());
 }
 
 TEST(OctoMapWriter, BtAndOtReadBackWithOctoMap) {
