@@ -37,6 +37,14 @@ find_library(XXHASH_LIBRARY xxhash REQUIRED)
 add_library(recon_xxhash INTERFACE)
 target_include_directories(recon_xxhash INTERFACE ${XXHASH_INCLUDE_DIR})
 target_link_libraries(recon_xxhash INTERFACE ${XXHASH_LIBRARY})
+# PNG and JPEG directly (OpenCV's imgcodecs brings GDAL and ~110 libraries into every process start;
+# only the tests still link it, to compare against).
+find_package(PNG REQUIRED)
+find_path(TURBOJPEG_INCLUDE_DIR turbojpeg.h REQUIRED)
+find_library(TURBOJPEG_LIBRARY turbojpeg REQUIRED)
+add_library(recon_turbojpeg INTERFACE)
+target_include_directories(recon_turbojpeg INTERFACE ${TURBOJPEG_INCLUDE_DIR})
+target_link_libraries(recon_turbojpeg INTERFACE ${TURBOJPEG_LIBRARY})
 
 # Warnings apply to our own targets only (never global flags, never ISA flags: see DESIGN.md).
 set(RECON_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Wno-unused-parameter)

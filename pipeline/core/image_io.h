@@ -1,4 +1,4 @@
-// Image encoding and decoding in memory: PNG/JPEG through OpenCV, float32 depth EXR through OpenEXR.
+// Image encoding and decoding in memory: PNG/JPEG through libpng and libjpeg-turbo, float32 depth EXR through OpenEXR.
 #pragma once
 
 #include <opencv2/core.hpp>
@@ -8,8 +8,9 @@
 
 namespace recon {
 
-// Decodes PNG/JPEG bytes with OpenCV (`flags` as cv::imdecode). Empty Mat when undecodable.
-cv::Mat DecodeImage(std::string_view bytes, int flags);
+// Decodes PNG or JPEG bytes as OpenCV's imdecode with IMREAD_UNCHANGED would: 8- or 16-bit, 1, 3
+// (BGR) or 4 (BGRA) channels, no gamma or orientation applied. Empty Mat when undecodable.
+cv::Mat DecodeImage(std::string_view bytes);
 
 // Encodes an 8- or 16-bit image as PNG; level 0 (none) .. 9 (smallest). Throws IoError on failure.
 std::string EncodePng(const cv::Mat& image, int level);

@@ -2,7 +2,6 @@
 
 #include <fmt/format.h>
 #include <opencv2/calib3d.hpp>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include <cerrno>
@@ -72,7 +71,7 @@ cv::Mat FrameDecoder::ReadColour(const FrameRecord& f) const {
   const Kind kind = Sniff(bytes);
   if (kind != Kind::kPng && kind != Kind::kJpeg) throw InputError(label + ": not a PNG or JPEG image");
   if (!LooksComplete(bytes, kind)) throw InputError(label + ": image is truncated (no end marker)");
-  cv::Mat img = DecodeImage(bytes, cv::IMREAD_UNCHANGED);
+  cv::Mat img = DecodeImage(bytes);
   if (img.empty()) throw InputError(label + ": cannot decode the image (corrupt file)");
   if (img.depth() == CV_16U) img.convertTo(img, CV_8U, 1.0 / 257.0);
   if (img.depth() != CV_8U) throw InputError(label + ": colour image must be 8- or 16-bit");
@@ -93,7 +92,7 @@ cv::Mat FrameDecoder::ReadDepth(const FrameRecord& f) const {
   }
   if (kind != Kind::kPng) throw InputError(label + ": depth must be a 16-bit PNG or a float EXR");
   if (!LooksComplete(bytes, kind)) throw InputError(label + ": image is truncated (no end marker)");
-  const cv::Mat raw = DecodeImage(bytes, cv::IMREAD_UNCHANGED);
+  const cv::Mat raw = DecodeImage(bytes);
   if (raw.empty()) throw InputError(label + ": cannot decode the image (corrupt file)");
   if (raw.channels() != 1)
     throw InputError(fmt::format("{}: depth image has {} channels; expected one", label, raw.channels()));

@@ -13,7 +13,7 @@ find_package(octomap REQUIRED GLOBAL)
 recon_add_module(stage_export_writers
   SOURCES gltf_writer.cc ply_writer.cc octomap_writer.cc occupancy_grid.cc
   PUBLIC_DEPS recon_core recon_config opencv_core Eigen3::Eigen nlohmann_json::nlohmann_json
-  PRIVATE_DEPS TinyGLTF::TinyGLTF octomap opencv_imgcodecs fmt::fmt)
+  PRIVATE_DEPS TinyGLTF::TinyGLTF octomap fmt::fmt)
 # ---- end stage_export_writers --------------------------------------------------------------------
 
 # The export stage: each artefact cached on its own.

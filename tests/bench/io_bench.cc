@@ -2,6 +2,8 @@
 //   BM_EncodeDepthExr   a 640x480 float depth image to uncompressed EXR bytes (the cache's format)
 //   BM_DecodeDepthExr   and back
 //   BM_ReadFile         TryReadFile of a 1.2 MB file (page cache warm)
+//   BM_DecodeTumPng/<decoder>/<file>   a fr3/teddy colour (0) or depth (1) PNG: DecodeImage (0) or
+//                                      OpenCV's imdecode (1), side by side
 // Run: io_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
 
@@ -11,6 +13,9 @@
 
 #include "pipeline/core/fs.h"
 #include "pipeline/core/image_io.h"
+#include "tests/support/test_support.h"
+
+#include <opencv2/imgcodecs.hpp>
 
 namespace recon {
 namespace {
@@ -45,6 +50,21 @@ void BM_ReadFile(benchmark::State& state) {
   std::filesystem::remove(path);
 }
 BENCHMARK(BM_ReadFile)->Unit(benchmark::kMillisecond);
+
+void BM_DecodeTumPng(benchmark::State& state) {
+  const std::filesystem::path dir = test::SharedDataDir() / "rgbd_dataset_freiburg3_teddy_200frames" /
+                                    (state.range(1) == 0 ? "rgb" : "depth");
+  std::filesystem::path first;
+  for (const auto& e : std::filesystem::directory_iterator(dir))
+    if (first.empty() || e.path() < first) first = e.path();
+  const std::string bytes = test::ReadFileOrDie(first);
+  const cv::Mat buf(1, static_cast<int>(bytes.size()), CV_8UC1, const_cast<char*>(bytes.data()));
+  for (auto _ : state) {
+    if (state.range(0) == 0) benchmark::DoNotOptimize(DecodeImage(bytes));
+    else benchmark::DoNotOptimize(cv::imdecode(buf, cv::IMREAD_UNCHANGED));
+  }
+}
+BENCHMARK(BM_DecodeTumPng)->Args({0, 0})->Args({1, 0})->Args({0, 1})->Args({1, 1})->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace recon

@@ -2,11 +2,88 @@
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
+#include <algorithm>
 #include <cmath>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "pipeline/core/fs.h"
+#include "tests/support/test_support.h"
 
 namespace recon {
 namespace {
+
+// DecodeImage (libpng / libjpeg-turbo) must give exactly what OpenCV's imdecode gives with
+// IMREAD_UNCHANGED, which is what the decode stage used before.
+void ExpectSameAsOpenCv(const std::string& bytes, const std::string& what) {
+  const cv::Mat theirs =
+      cv::imdecode(cv::Mat(1, static_cast<int>(bytes.size()), CV_8UC1, const_cast<char*>(bytes.data())),
+                   cv::IMREAD_UNCHANGED);
+  ASSERT_FALSE(theirs.empty()) << what;
+  const cv::Mat ours = DecodeImage(bytes);
+  ASSERT_EQ(ours.type(), theirs.type()) << what;
+  ASSERT_EQ(ours.size(), theirs.size()) << what;
+  EXPECT_EQ(cv::norm(ours, theirs, cv::NORM_INF), 0.0) << what;
+}
+
+TEST(ImageIoTest, DecodesTheTumImagesExactlyAsOpenCv) {
+  size_t png = 0, jpeg = 0;
+  for (const char* session : {"rgbd_dataset_freiburg1_desk_9frames", "rgbd_dataset_freiburg3_cabinet_keyframes",
+                              "rgbd_dataset_freiburg3_teddy_200frames"}) {
+    for (const char* folder : {"rgb", "depth"}) {
+      const std::filesystem::path dir = test::SharedDataDir() / session / folder;
+      ASSERT_TRUE(std::filesystem::is_directory(dir)) << dir;
+      std::vector<std::filesystem::path> files;
+      for (const auto& e : std::filesystem::directory_iterator(dir)) files.push_back(e.path());
+      std::sort(files.begin(), files.end());
+      for (size_t i = 0; i < files.size(); i += 7) {  // every 7th: all kinds, a few seconds in all
+        const std::string bytes = test::ReadFileOrDie(files[i]);
+        (files[i].extension() == ".png" ? png : jpeg) += 1;
+        ExpectSameAsOpenCv(bytes, files[i].string());
+      }
+    }
+  }
+  EXPECT_GT(png, 50u);
+  EXPECT_GT(jpeg, 5u);  // fr3/cabinet's colour
+}
+
+TEST(ImageIoTest, DecodesEveryPngLayoutAndJpegExactlyAsOpenCv) {
+  cv::RNG rng(7);
+  for (int type : {CV_8UC1, CV_8UC3, CV_8UC4, CV_16UC1, CV_16UC3, CV_16UC4}) {
+    cv::Mat img(37, 53, type);
+    rng.fill(img, cv::RNG::UNIFORM, 0, CV_MAT_DEPTH(type) == CV_16U ? 65536 : 256);
+    std::vector<uchar> buf;
+    ASSERT_TRUE(cv::imencode(".png", img, buf));
+    const std::string bytes(buf.begin(), buf.end());
+    ExpectSameAsOpenCv(bytes, "png type " + std::to_string(type));
+    EXPECT_EQ(cv::norm(DecodeImage(bytes), img, cv::NORM_INF), 0.0) << type;
+    // And our encoder's output reads back in OpenCV as the same pixels.
+    const std::string ours = EncodePng(img, 1);
+    const cv::Mat back = cv::imdecode(cv::Mat(1, static_cast<int>(ours.size()), CV_8UC1, const_cast<char*>(ours.data())),
+                                      cv::IMREAD_UNCHANGED);
+    ASSERT_EQ(back.type(), type);
+    EXPECT_EQ(cv::norm(back, img, cv::NORM_INF), 0.0) << type;
+  }
+  // 1-bit grey (expanded to 8 bits), interlaced, and grey / colour JPEG.
+  cv::Mat bilevel(20, 30, CV_8UC1);
+  rng.fill(bilevel, cv::RNG::UNIFORM, 0, 2);
+  bilevel *= 255;
+  std::vector<uchar> buf;
+  ASSERT_TRUE(cv::imencode(".png", bilevel, buf, {cv::IMWRITE_PNG_BILEVEL, 1}));
+  ExpectSameAsOpenCv(std::string(buf.begin(), buf.end()), "1-bit png");
+  for (int type : {CV_8UC1, CV_8UC3}) {
+    cv::Mat img(48, 64, type);
+    rng.fill(img, cv::RNG::UNIFORM, 0, 256);
+    cv::GaussianBlur(img, img, cv::Size(5, 5), 2);
+    ASSERT_TRUE(cv::imencode(".jpg", img, buf, {cv::IMWRITE_JPEG_QUALITY, 90}));
+    ExpectSameAsOpenCv(std::string(buf.begin(), buf.end()), "jpeg type " + std::to_string(type));
+  }
+  EXPECT_TRUE(DecodeImage(std::string("\x89PNG\r\n\x1a\n", 8) + "broken").empty());
+  EXPECT_TRUE(DecodeImage("\xff\xd8\xff broken").empty());
+}
 
 TEST(ImageIoTest, DepthExrRoundTripsBitExactlyAndDeterministically) {
   cv::Mat depth(48, 64, CV_32FC1);
@@ -41,10 +118,10 @@ TEST(ImageIoTest, TruncatedExrIsAnErrorNotACrash) {
 TEST(ImageIoTest, PngRoundTrip16Bit) {
   cv::Mat img(10, 12, CV_16UC1);
   for (int i = 0; i < img.rows * img.cols; ++i) img.at<uint16_t>(i) = static_cast<uint16_t>(i * 311);
-  const cv::Mat back = DecodeImage(EncodePng(img, 1), cv::IMREAD_UNCHANGED);
+  const cv::Mat back = DecodeImage(EncodePng(img, 1));
   ASSERT_EQ(back.type(), CV_16UC1);
   EXPECT_EQ(cv::norm(img, back, cv::NORM_INF), 0.0);
-  EXPECT_TRUE(DecodeImage("garbage", cv::IMREAD_UNCHANGED).empty());
+  EXPECT_TRUE(DecodeImage("garbage").empty());
 }
 
 }  // namespace

@@ -2,5 +2,5 @@
 recon_add_test(tsdf_test SOURCES tsdf_test.cc DEPS stage_export_mesh recon_synth)
 # ---- end tsdf_test -------------------------------------------------------------------------------
 # ---- writers_test: glTF / PLY / OctoMap / occupancy grid writers (stage_export_writers) -----------
-recon_add_test(writers_test SOURCES writers_test.cc DEPS stage_export_writers recon_synth TinyGLTF::TinyGLTF octomap)
+recon_add_test(writers_test SOURCES writers_test.cc DEPS stage_export_writers recon_synth TinyGLTF::TinyGLTF octomap opencv_imgcodecs)
 # ---- end writers_test ----------------------------------------------------------------------------
