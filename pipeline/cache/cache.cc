@@ -11,6 +11,10 @@
 #include "pipeline/core/fs.h"
 
 namespace recon {
+
+namespace {
+constexpr uint64_t kMapFileBytes = uint64_t{4} << 20;  // 4 MiB
+}  // namespace
 namespace {
 
 constexpr const char* kManifestName = "manifest.json";
@@ -49,17 +53,17 @@ Digest KeyBuilder::Finish() const { return hasher_->Finish(); }
 
 StageKey MakeKey(const KeyBuilder& builder) { return StageKey{builder.Finish(), builder.Ingredients()}; }
 
-CacheEntry::CacheEntry(std::filesystem::path dir, nlohmann::json manifest, std::map<std::string, std::string> files)
+CacheEntry::CacheEntry(std::filesystem::path dir, nlohmann::json manifest, std::map<std::string, Contents> files)
     : dir_(std::move(dir)), manifest_(std::move(manifest)) {
   for (auto& kv : files) files_.emplace(kv.first, std::move(kv.second));
 }
 
 bool CacheEntry::Has(std::string_view name) const { return files_.find(name) != files_.end(); }
 
-const std::string& CacheEntry::File(std::string_view name) const {
+std::string_view CacheEntry::File(std::string_view name) const {
   const auto it = files_.find(name);
   if (it == files_.end()) throw std::out_of_range(fmt::format("cache entry {}: no file '{}'", dir_.string(), name));
-  return it->second;
+  return it->second.view();
 }
 
 struct Cache::Counters {
@@ -138,20 +142,30 @@ std::optional<CacheEntry> Cache::Lookup(std::string_view stage, const Digest& ke
     return damaged("manifest names another key");
   if (!manifest.contains("files") || !manifest["files"].is_array()) return damaged("manifest has no file list");
 
-  std::map<std::string, std::string> files;
+  std::map<std::string, CacheEntry::Contents> files;
   for (const nlohmann::json& f : manifest["files"]) {
     const std::string name = f.value("name", "");
     const uint64_t size = f.value("size", uint64_t{0});
     Digest expected;
     if (name.empty() || !Digest::FromHex(f.value("xxh3_128", ""), &expected))
       return damaged("manifest file record is malformed");
-    auto bytes = TryReadFile(dir / name);
-    if (!bytes) return damaged(fmt::format("file '{}' is missing", name));
-    if (bytes->size() != size)
-      return damaged(fmt::format("file '{}' has {} bytes, manifest says {}", name, bytes->size(), size));
-    if (HashBytes(bytes->data(), bytes->size()) != expected)
+    CacheEntry::Contents contents;
+    // Large files (a session's TSDF, mesh, cloud) are mapped rather than read: see MappedFile.
+    if (size >= kMapFileBytes) {
+      auto mapped = MappedFile::Open(dir / name);
+      if (!mapped) return damaged(fmt::format("file '{}' is missing", name));
+      contents.mapped = std::make_shared<const MappedFile>(std::move(*mapped));
+    } else {
+      auto bytes = TryReadFile(dir / name);
+      if (!bytes) return damaged(fmt::format("file '{}' is missing", name));
+      contents.bytes = std::move(*bytes);
+    }
+    const std::string_view bytes = contents.view();
+    if (bytes.size() != size)
+      return damaged(fmt::format("file '{}' has {} bytes, manifest says {}", name, bytes.size(), size));
+    if (HashBytes(bytes.data(), bytes.size()) != expected)
       return damaged(fmt::format("file '{}' fails its checksum", name));
-    if (load == Load::kKeepFiles) files.emplace(name, std::move(*bytes));
+    if (load == Load::kKeepFiles) files.emplace(name, std::move(contents));
   }
   return CacheEntry(dir, std::move(manifest), std::move(files));
 }

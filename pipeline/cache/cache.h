@@ -19,6 +19,7 @@
 #include <string>
 #include <string_view>
 
+#include "pipeline/core/fs.h"
 #include "pipeline/core/hash.h"
 #include "pipeline/core/log.h"
 
@@ -52,18 +53,25 @@ StageKey MakeKey(const KeyBuilder& builder);
 // A verified, complete cache entry. File contents are loaded on request.
 class CacheEntry {
  public:
-  CacheEntry(std::filesystem::path dir, nlohmann::json manifest, std::map<std::string, std::string> files);
+  // One file's contents: read into memory, or (large files) mapped.
+  struct Contents {
+    std::string bytes;
+    std::shared_ptr<const MappedFile> mapped;
+    std::string_view view() const { return mapped ? mapped->bytes() : std::string_view(bytes); }
+  };
+  CacheEntry(std::filesystem::path dir, nlohmann::json manifest, std::map<std::string, Contents> files);
   const std::filesystem::path& dir() const { return dir_; }
   const nlohmann::json& manifest() const { return manifest_; }
   const nlohmann::json& meta() const { return manifest_["meta"]; }
   bool Has(std::string_view name) const;
-  // Contents of a file, checked against the manifest at lookup. Throws std::out_of_range if absent.
-  const std::string& File(std::string_view name) const;
+  // Contents of a file, checked against the manifest at lookup; valid while the entry lives. Throws
+  // std::out_of_range if absent.
+  std::string_view File(std::string_view name) const;
 
  private:
   std::filesystem::path dir_;
   nlohmann::json manifest_;
-  std::map<std::string, std::string, std::less<>> files_;
+  std::map<std::string, Contents, std::less<>> files_;
 };
 
 class Cache;

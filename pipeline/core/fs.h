@@ -13,6 +13,26 @@ namespace fs = std::filesystem;
 // Reads a whole file; std::nullopt when it cannot be opened or read (errno is kept).
 std::optional<std::string> TryReadFile(const fs::path& path);
 
+// A whole file mapped read-only (large cache files: no copy, and no page faults on a fresh buffer,
+// which cost ~2.5 ms per MB on this kind of virtual machine). The file must not be truncated while
+// mapped (cache entries are immutable).
+class MappedFile {
+ public:
+  // std::nullopt when the file cannot be opened or mapped (errno is kept).
+  static std::optional<MappedFile> Open(const fs::path& path);
+  MappedFile(MappedFile&& other) noexcept;
+  MappedFile& operator=(MappedFile&& other) noexcept;
+  MappedFile(const MappedFile&) = delete;
+  MappedFile& operator=(const MappedFile&) = delete;
+  ~MappedFile();
+  std::string_view bytes() const { return {static_cast<const char*>(data_), size_}; }
+
+ private:
+  MappedFile(void* data, size_t size) : data_(data), size_(size) {}
+  void* data_ = nullptr;
+  size_t size_ = 0;
+};
+
 // Reads a whole input file; throws InputError naming the file.
 std::string ReadInputFile(const fs::path& path);
 

@@ -18,23 +18,33 @@
 namespace recon {
 namespace {
 
-// Files of one artefact and its figures, as cached.
+// Files of one artefact and its figures, as cached: computed bytes, or read from the cache entry
+// (kept alive here, so that large files stay mapped and are written out without a copy).
 struct Artefact {
-  std::map<std::string, std::string> files;  // output file name -> bytes
+  std::map<std::string, std::string> files;  // computed: output file name -> bytes
+  std::shared_ptr<const CacheEntry> entry;   // loaded: the files are the entry's
   nlohmann::json meta = nlohmann::json::object();
+
+  std::map<std::string, std::string_view> Files() const {
+    std::map<std::string, std::string_view> out;
+    for (const auto& [name, bytes] : files) out[name] = bytes;
+    if (entry)
+      for (const auto& f : entry->manifest().at("files")) {
+        const std::string name = f.at("name").get<std::string>();
+        out[name] = entry->File(name);
+      }
+    return out;
+  }
 };
 
 void SaveArtefact(const Artefact& a, EntryWriter* w) {
-  for (const auto& [name, bytes] : a.files) w->AddFile(name, bytes);
+  for (const auto& [name, bytes] : a.Files()) w->AddFile(name, bytes);
   w->SetMeta(a.meta);
 }
 
 Artefact LoadArtefact(const CacheEntry& e) {
   Artefact a;
-  for (const auto& f : e.manifest().at("files")) {
-    const std::string name = f.at("name").get<std::string>();
-    a.files[name] = e.File(name);
-  }
+  a.entry = std::make_shared<const CacheEntry>(e);
   a.meta = e.meta();
   return a;
 }
@@ -140,7 +150,7 @@ void ExportStage::Run(const std::filesystem::path& out_dir) {
   auto section_start = std::chrono::steady_clock::now();
   auto write = [&](const char* artefact, const Artefact& a, bool hit) {
     CreateDirectories(out_dir);
-    for (const auto& [name, bytes] : a.files) {
+    for (const auto& [name, bytes] : a.Files()) {
       WriteFileAtomic(out_dir / name, bytes);
       outputs_[name] = name;
     }
@@ -165,27 +175,31 @@ void ExportStage::Run(const std::filesystem::path& out_dir) {
         [&]() {
           // The volume is needed only when the mesh is not cached.
           tsdf_used = true;
-          const Artefact tsdf = GetOrCompute<Artefact>(
+          // The volume itself is the item (no copy of the 10-100 MB blob through an Artefact): the
+          // one just fused, or the cached one deserialised straight from its (mapped) file.
+          using Volume = std::shared_ptr<const TsdfVolume>;
+          const Volume v = GetOrCompute<Volume>(
               ctx_, kName, kVersion, tsdf_key,
               [&]() {
                 if (!volume) {  // the mesh entry was damaged after all
                   volume = std::make_unique<TsdfVolume>(config_.tsdf);
                   FuseFrames(K, volume.get(), nullptr, nullptr);
                 }
-                Artefact a;
-                a.files["tsdf.bin"] = volume->Serialize();
-                a.meta = {{"blocks", volume->blocks()}, {"voxels_observed", volume->voxels_observed()}, {"frames", frames_.size()}};
-                return a;
+                return Volume(Volume(), volume.get());  // not owning: `volume` outlives it
               },
-              SaveArtefact, LoadArtefact, &stats, &tsdf_hit);
-          TsdfVolume loaded(config_.tsdf);
-          const TsdfVolume* v = volume.get();
-          if (v == nullptr) {
-            std::string error;
-            if (!TsdfVolume::Deserialize(tsdf.files.at("tsdf.bin"), &loaded, &error))
-              throw std::runtime_error("tsdf.bin: " + error);
-            v = &loaded;
-          }
+              [&](const Volume& vol, EntryWriter* w) {
+                w->AddFile("tsdf.bin", vol->Serialize());
+                w->SetMeta({{"blocks", vol->blocks()}, {"voxels_observed", vol->voxels_observed()},
+                            {"frames", frames_.size()}});
+              },
+              [&](const CacheEntry& e) {
+                auto loaded = std::make_shared<TsdfVolume>(config_.tsdf);
+                std::string error;
+                if (!TsdfVolume::Deserialize(e.File("tsdf.bin"), loaded.get(), &error))
+                  throw std::runtime_error("tsdf.bin: " + error);
+                return Volume(std::move(loaded));
+              },
+              &stats, &tsdf_hit);
           const Mesh m = ExtractMesh(*v, config_.mesh);
           Artefact a;
           a.files["mesh.glb"] = EncodeGlb(m, config_.gltf);

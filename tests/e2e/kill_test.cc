@@ -96,8 +96,11 @@ TEST_F(KillTest, SigkillAtRandomMomentsThenResumeGivesIdenticalResults) {
     // Every output file except the manifest (which records timings) is bit-identical.
     auto outputs = TreeDigest(work.path() / "runs");
     auto expected = TreeDigest(root_->path() / "reference" / "runs");
-    outputs.erase("synthetic/run.json");
-    expected.erase("synthetic/run.json");
+    // Manifest and per-frame timings hold times, which differ from run to run.
+    for (const char* varying : {"synthetic/run.json", "synthetic/timings.json"}) {
+      outputs.erase(varying);
+      expected.erase(varying);
+    }
     EXPECT_EQ(outputs, expected);
   }
 }
