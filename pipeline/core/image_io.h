@@ -28,5 +28,9 @@ cv::Mat DecodeImageBlob(std::string_view bytes);
 // Decodes a float EXR depth image (channel "Z", else "Y", "R" or the only channel) into CV_32FC1.
 // Returns false with a reason in `error` when the bytes are not such an EXR.
 bool DecodeDepthExr(std::string_view bytes, cv::Mat* depth, std::string* error);
+// The same through OpenEXR alone. DecodeDepthExr copies the pixels of the cache's own layout (one
+// FLOAT channel, uncompressed scan lines) straight out of the bytes and uses this for anything else;
+// tests compare the two.
+bool DecodeDepthExrWithOpenExr(std::string_view bytes, cv::Mat* depth, std::string* error);
 
 }  // namespace recon

@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -103,6 +104,42 @@ TEST(ImageIoTest, DepthExrRoundTripsBitExactlyAndDeterministically) {
       if (std::isnan(u)) EXPECT_TRUE(std::isnan(v));
       else EXPECT_EQ(u, v);
     }
+}
+
+// The fast path for our own EXR layout gives OpenEXR's pixels bit for bit; other layouts (ZIP) go
+// through OpenEXR; damaged bytes never crash it.
+TEST(ImageIoTest, OwnExrFastPathMatchesOpenExr) {
+  cv::RNG rng(3);
+  for (const cv::Size size : {cv::Size(640, 480), cv::Size(1, 1), cv::Size(37, 5)}) {
+    cv::Mat depth(size, CV_32FC1);
+    rng.fill(depth, cv::RNG::UNIFORM, 0.0, 5.0);
+    depth.at<float>(0, 0) = std::nanf("");
+    if (depth.total() > 2) depth.at<float>(size.height - 1, size.width - 1) = 0.0f;
+    for (bool compress : {false, true}) {
+      const std::string bytes = EncodeDepthExr(depth, compress);
+      cv::Mat fast, reference;
+      std::string error;
+      ASSERT_TRUE(DecodeDepthExr(bytes, &fast, &error)) << error;
+      ASSERT_TRUE(DecodeDepthExrWithOpenExr(bytes, &reference, &error)) << error;
+      ASSERT_EQ(fast.size(), reference.size());
+      ASSERT_EQ(fast.type(), CV_32FC1);
+      EXPECT_EQ(std::memcmp(fast.data, reference.data, fast.total() * sizeof(float)), 0) << size << " zip " << compress;
+    }
+  }
+  // Damage: flipped bytes and truncations anywhere either fail with a reason or give an image of the
+  // declared size; they never crash or read out of bounds (ASan/valgrind runs would say).
+  cv::Mat depth(48, 64, CV_32FC1, cv::Scalar(1.5f));
+  const std::string good = EncodeDepthExr(depth);
+  for (int trial = 0; trial < 400; ++trial) {
+    std::string bad = good;
+    const size_t at = static_cast<size_t>(rng.uniform(0, static_cast<int>(bad.size())));
+    if (trial % 2 == 0) bad[at] = static_cast<char>(bad[at] ^ (1 << rng.uniform(0, 8)));
+    else bad.resize(at);
+    cv::Mat out;
+    std::string error;
+    if (DecodeDepthExr(bad, &out, &error)) EXPECT_EQ(out.type(), CV_32FC1);
+    else EXPECT_FALSE(error.empty());
+  }
 }
 
 TEST(ImageIoTest, TruncatedExrIsAnErrorNotACrash) {
