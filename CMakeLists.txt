@@ -32,19 +32,21 @@ find_package(TBB REQUIRED)
 find_package(Threads REQUIRED)
 find_package(PCL 1.13 REQUIRED COMPONENTS common kdtree search features filters)
 find_package(zstd REQUIRED)
-find_path(XXHASH_INCLUDE_DIR xxhash.h REQUIRED)
-find_library(XXHASH_LIBRARY xxhash REQUIRED)
-add_library(recon_xxhash INTERFACE)
-target_include_directories(recon_xxhash INTERFACE ${XXHASH_INCLUDE_DIR})
-target_link_libraries(recon_xxhash INTERFACE ${XXHASH_LIBRARY})
+# recon_find_c_library(TARGET HEADER LIBRARY): an interface target for a C library without a CMake
+# config of its own (a header and a library found in the system paths).
+function(recon_find_c_library target header library)
+  string(TOUPPER ${library} var)
+  find_path(${var}_INCLUDE_DIR ${header} REQUIRED)
+  find_library(${var}_LIBRARY ${library} REQUIRED)
+  add_library(${target} INTERFACE)
+  target_include_directories(${target} INTERFACE ${${var}_INCLUDE_DIR})
+  target_link_libraries(${target} INTERFACE ${${var}_LIBRARY})
+endfunction()
+recon_find_c_library(recon_xxhash xxhash.h xxhash)
 # PNG and JPEG directly (OpenCV's imgcodecs brings GDAL and ~110 libraries into every process start;
 # only the tests still link it, to compare against).
 find_package(PNG REQUIRED)
-find_path(TURBOJPEG_INCLUDE_DIR turbojpeg.h REQUIRED)
-find_library(TURBOJPEG_LIBRARY turbojpeg REQUIRED)
-add_library(recon_turbojpeg INTERFACE)
-target_include_directories(recon_turbojpeg INTERFACE ${TURBOJPEG_INCLUDE_DIR})
-target_link_libraries(recon_turbojpeg INTERFACE ${TURBOJPEG_LIBRARY})
+recon_find_c_library(recon_turbojpeg turbojpeg.h turbojpeg)
 
 # Warnings apply to our own targets only (never global flags, never ISA flags: see DESIGN.md).
 set(RECON_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Wno-unused-parameter)

@@ -11,11 +11,9 @@
 #include "pipeline/core/fs.h"
 
 namespace recon {
+namespace {
 
-namespace {
-constexpr uint64_t kMapFileBytes = uint64_t{4} << 20;  // 4 MiB
-}  // namespace
-namespace {
+constexpr uint64_t kMapFileBytes = uint64_t{4} << 20;  // 4 MiB: larger cache files are mapped, not read
 
 constexpr const char* kManifestName = "manifest.json";
 constexpr const char* kFormat = "recon-cache-entry";

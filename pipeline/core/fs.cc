@@ -50,25 +50,15 @@ std::optional<MappedFile> MappedFile::Open(const fs::path& path) {
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) return std::nullopt;
   struct stat st {};
-  if (::fstat(fd, &st) != 0) {
-    const int saved = errno;
-    ::close(fd);
-    errno = saved;
-    return std::nullopt;
-  }
-  const auto size = static_cast<size_t>(st.st_size);
   void* data = nullptr;
-  if (size > 0) {
-    data = ::mmap(nullptr, size, PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, 0);
-    if (data == MAP_FAILED) {
-      const int saved = errno;
-      ::close(fd);
-      errno = saved;
-      return std::nullopt;
-    }
-  }
-  ::close(fd);
-  return MappedFile(data, size);
+  const bool ok = ::fstat(fd, &st) == 0 &&
+                  (st.st_size == 0 || (data = ::mmap(nullptr, static_cast<size_t>(st.st_size), PROT_READ,
+                                                     MAP_PRIVATE | MAP_POPULATE, fd, 0)) != MAP_FAILED);
+  const int saved = errno;
+  ::close(fd);  // the mapping stays valid
+  errno = saved;
+  if (!ok) return std::nullopt;
+  return MappedFile(data, static_cast<size_t>(st.st_size));
 }
 
 MappedFile::MappedFile(MappedFile&& other) noexcept : data_(other.data_), size_(other.size_) {

@@ -52,12 +52,12 @@ bool PngReadHeader(png_structp png, png_infop info, PngSource* src, PngLayout* l
   png_read_info(png, info);
   int bit_depth = 0, colour_type = 0;
   png_get_IHDR(png, info, &layout->width, &layout->height, &bit_depth, &colour_type, nullptr, nullptr, nullptr);
+  const bool transparency = png_get_valid(png, info, PNG_INFO_tRNS) != 0;
   if (colour_type == PNG_COLOR_TYPE_PALETTE) png_set_palette_to_rgb(png);
   if (colour_type == PNG_COLOR_TYPE_GRAY && bit_depth < 8) png_set_expand_gray_1_2_4_to_8(png);
-  if (png_get_valid(png, info, PNG_INFO_tRNS)) png_set_tRNS_to_alpha(png);
-  if ((colour_type & PNG_COLOR_MASK_ALPHA) != 0 || png_get_valid(png, info, PNG_INFO_tRNS)) {
-    if ((colour_type & PNG_COLOR_MASK_COLOR) == 0) png_set_gray_to_rgb(png);
-  }
+  if (transparency) png_set_tRNS_to_alpha(png);
+  const bool alpha = (colour_type & PNG_COLOR_MASK_ALPHA) != 0 || transparency;
+  if (alpha && (colour_type & PNG_COLOR_MASK_COLOR) == 0) png_set_gray_to_rgb(png);
   if (bit_depth == 16) png_set_swap(png);
   png_set_bgr(png);
   png_set_interlace_handling(png);

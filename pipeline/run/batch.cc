@@ -15,6 +15,7 @@
 
 #include "pipeline/core/error.h"
 #include "pipeline/core/fs.h"
+#include "pipeline/run/context.h"
 #include "pipeline/run/pipeline_config.h"
 
 extern char** environ;  // the process environment, passed on to the children
@@ -23,8 +24,6 @@ namespace recon {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-
-double SecondsSince(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 // Starts `args` with stdout and stderr going to `log_file` and stdin from /dev/null.
 pid_t Spawn(const std::vector<std::string>& args, const fs::path& log_file) {

@@ -2,6 +2,7 @@
 // and the per-stage statistics that end up in the run manifest.
 #pragma once
 
+#include <chrono>
 #include <cstddef>
 #include <functional>
 #include <map>
@@ -42,6 +43,11 @@ struct StageStats {
   nlohmann::json summary = nlohmann::json::object();  // stage-specific figures (rates, medians)
 };
 
+// Seconds of steady-clock time since t0.
+inline double SecondsSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
 class RunContext {
  public:
   RunContext(Cache* cache, Logger* log, int threads, std::set<std::string> force);
@@ -77,6 +83,23 @@ class RunContext {
   std::vector<std::unique_ptr<StageStats>> stats_;
   mutable std::mutex frame_seconds_mutex_;
   std::map<std::string, std::vector<double>> frame_seconds_;
+};
+
+// Adds the time from its construction to its destruction to a frame's share of a stage
+// (RunContext::AddFrameSeconds).
+class FrameTimer {
+ public:
+  FrameTimer(RunContext* ctx, std::string stage, size_t frame)
+      : ctx_(ctx), stage_(std::move(stage)), frame_(frame), start_(std::chrono::steady_clock::now()) {}
+  ~FrameTimer() { ctx_->AddFrameSeconds(stage_, frame_, SecondsSince(start_)); }
+  FrameTimer(const FrameTimer&) = delete;
+  FrameTimer& operator=(const FrameTimer&) = delete;
+
+ private:
+  RunContext* ctx_;
+  std::string stage_;
+  size_t frame_;
+  std::chrono::steady_clock::time_point start_;
 };
 
 }  // namespace recon

@@ -138,7 +138,7 @@ class ItemStage {
   }
 
   static double AddSeconds(std::atomic<double>* total, std::chrono::steady_clock::time_point t0) {
-    const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const double dt = SecondsSince(t0);
     double cur = total->load();
     while (!total->compare_exchange_weak(cur, cur + dt)) {
     }

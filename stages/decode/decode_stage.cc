@@ -2,8 +2,6 @@
 
 #include <fmt/format.h>
 
-#include <chrono>
-
 #include "pipeline/core/error.h"
 #include "pipeline/core/image_io.h"
 
@@ -62,7 +60,7 @@ DecodeStage::DecodeStage(RunContext* ctx, const SessionInfo& session, const Deco
   const std::string camera = undistorts ? CameraText(session.intrinsics)
                                         : fmt::format("{}x{}", session.intrinsics.width, session.intrinsics.height);
   ctx->ParallelFor(n, [&](size_t i) {
-    const auto t0 = std::chrono::steady_clock::now();
+    const FrameTimer timer(ctx, kName, i);
     const FrameRecord& f = session.frames[i];
     // What one frame's decoding depends on: its two files' content and how they are interpreted.
     // (Frame selection, association tolerance and the bad-frame policy do not change a frame's result.)
@@ -80,7 +78,6 @@ DecodeStage::DecodeStage(RunContext* ctx, const SessionInfo& session, const Deco
     def.keys[i] = MakeKey(b);
     def.labels[i] = fmt::format("frame {} ({})", i, f.rgb);
     def.frames[i] = i;
-    ctx->AddFrameSeconds(kName, i, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   });
   def.compute = [this](size_t i) { return decoder_.Decode(session_->frames[i]); };
   def.save = SaveFrame;

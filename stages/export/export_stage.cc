@@ -296,7 +296,6 @@ void ExportStage::FuseFrames(const Intrinsics& K, TsdfVolume* volume, OctoMapBui
     double seconds = 0;  // load + this frame's builder steps (thread time), for timings.json
   };
   using Clock = std::chrono::steady_clock;
-  auto since = [](Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); };
   auto load = [&](size_t begin, std::vector<Loaded>* out) {
     const size_t end = std::min(frames_.size(), begin + kChunk);
     out->assign(end > begin ? end - begin : 0, Loaded{});
@@ -305,7 +304,7 @@ void ExportStage::FuseFrames(const Intrinsics& K, TsdfVolume* volume, OctoMapBui
       Loaded& l = (*out)[k - begin];
       l.depth = depth_->Depth(frames_[k].index);
       l.colour = decode_->Colour(frames_[k].index);
-      l.seconds = since(t0);
+      l.seconds = SecondsSince(t0);
     }
   };
   std::vector<Loaded> current, next;
@@ -318,7 +317,7 @@ void ExportStage::FuseFrames(const Intrinsics& K, TsdfVolume* volume, OctoMapBui
           for (size_t k = 0; k < current.size(); ++k) {
             const auto t0 = Clock::now();
             octomap->Insert(current[k].depth, current[k].colour, K, frames_[begin + k].world_from_cam);
-            octomap_seconds[k] = since(t0);
+            octomap_seconds[k] = SecondsSince(t0);
           }
         },
         [&] {
@@ -330,7 +329,7 @@ void ExportStage::FuseFrames(const Intrinsics& K, TsdfVolume* volume, OctoMapBui
               AddFramePoints(current[k].depth, current[k].colour, K, f.world_from_cam,
                              config_.export_options.cloud_pixel_stride, config_.export_options.cloud_voxel,
                              config_.tsdf.max_depth, &cloud->cells, &cloud->order);
-            current[k].seconds += since(t0);
+            current[k].seconds += SecondsSince(t0);
           }
         },
         [&] { load(begin + kChunk, &next); });

@@ -125,20 +125,16 @@ Vocabulary LoopClosureStage::GetVocabulary() {
 std::vector<LoopClosureStage::Candidate> LoopClosureStage::ListCandidates(const Vocabulary& vocabulary) {
   const size_t n = keyframes_.size();
   std::vector<BowVector> bow(n);
-  auto since = [](std::chrono::steady_clock::time_point t0) {
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  };
   ctx_->ParallelFor(n, [&](size_t k) {
-    const auto t0 = std::chrono::steady_clock::now();
+    const FrameTimer timer(ctx_, kName, keyframes_[k]);
     bow[k] = vocabulary.Transform(features_->Get(keyframes_[k]).descriptors);
-    ctx_->AddFrameSeconds(kName, keyframes_[k], since(t0));
   });
   BowDatabase db(&vocabulary);
   std::vector<Candidate> out;
   size_t eligible = 0;  // keyframes [0, eligible) are far enough in time from the query
   const double cos_limit = std::cos(options_.spatial_angle * M_PI / 180.0);
   for (size_t q = 0; q < n; ++q) {
-    const auto t0 = std::chrono::steady_clock::now();
+    const FrameTimer timer(ctx_, kName, keyframes_[q]);
     const double tq = session_->frames[keyframes_[q]].t;
     while (eligible < q && tq - session_->frames[keyframes_[eligible]].t >= options_.min_time_gap) {
       db.Add(static_cast<int>(eligible), bow[eligible]);
@@ -171,7 +167,6 @@ std::vector<LoopClosureStage::Candidate> LoopClosureStage::ListCandidates(const 
                      [](const Candidate& a, const Candidate& c) { return a.bow_score > c.bow_score; });
     if (list.size() > static_cast<size_t>(options_.max_candidates)) list.resize(options_.max_candidates);
     out.insert(out.end(), list.begin(), list.end());
-    ctx_->AddFrameSeconds(kName, keyframes_[q], since(t0));
   }
   return out;
 }

@@ -13,6 +13,11 @@
 namespace recon {
 namespace {
 
+// Re-orthonormalises a pose's rotation.
+void MakeRigid(Eigen::Isometry3d* T) {
+  T->linear() = Eigen::Quaterniond(T->linear()).normalized().toRotationMatrix();
+}
+
 // T scaled along its own twist (approximately: angle and translation scaled by s).
 Eigen::Isometry3d ScaleMotion(const Eigen::Isometry3d& T, double s) {
   const Eigen::AngleAxisd aa(T.linear());
@@ -128,7 +133,7 @@ Edge RegistrationStage::Pair(size_t a, size_t b, const std::optional<PosePredict
   Edge edge = GetOrCompute<Edge>(
       ctx_, kName, kVersion, key,
       [&]() {
-        const auto t0 = std::chrono::steady_clock::now();
+        const FrameTimer timer(ctx_, kName, frames[b]);
         nlohmann::json timing = {{"pair", label}};
         Edge e2d;
         if (options_.mode != "3d" || !with_3d) {
@@ -162,8 +167,6 @@ Edge RegistrationStage::Pair(size_t a, size_t b, const std::optional<PosePredict
         selected.j = fj;
         selected.t_i = session_->frames[frames[a]].t;
         selected.t_j = session_->frames[frames[b]].t;
-        ctx_->AddFrameSeconds(kName, frames[b],
-                              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
         return selected;
       },
       [](const Edge& e, EntryWriter* w) { w->SetMeta(EdgeToJson(e)); },
@@ -186,6 +189,16 @@ Edge RegistrationStage::Bridge(size_t k, const Edge& failed, const std::optional
   broken.T_i_j = prediction ? prediction->T_i_j : Eigen::Isometry3d::Identity();
   broken.information = broken_info_;
   return broken;
+}
+
+void RegistrationStage::SettleStep(size_t k) {
+  // Products of many relative poses drift off SO(3) by round-off, and a chain bridged by IMU
+  // predictions multiplies T_i_j computed through an inverse that assumes an exact rotation: the
+  // error then grows ~2x per frame (NaN poses after a 1.2 s blackout). Keep the chain exactly rigid.
+  MakeRigid(&poses_[k]);
+  const auto& frames = features_->frames();
+  const double dt = session_->frames[frames[k]].t - session_->frames[frames[k - 1]].t;
+  velocities_[k] = (poses_[k].translation() - poses_[k - 1].translation()) / std::max(dt, 1e-6);
 }
 
 void RegistrationStage::RunVisionOnly(SequentialStats* stats) {
@@ -220,11 +233,7 @@ void RegistrationStage::RunVisionOnly(SequentialStats* stats) {
         poses_[k] = poses_[k - 1] * odometry_.back().T_i_j;
       }
     }
-    // A chain bridged by IMU predictions multiplies T_i_j computed through an inverse that assumes an
-    // exact rotation: round-off off SO(3) then grows ~2x per frame (NaN poses after a 1.2 s blackout).
-    poses_[k].linear() = Eigen::Quaterniond(poses_[k].linear()).normalized().toRotationMatrix();
-    const double dt = session_->frames[frames[k]].t - session_->frames[frames[k - 1]].t;
-    velocities_[k] = (poses_[k].translation() - poses_[k - 1].translation()) / std::max(dt, 1e-6);
+    SettleStep(k);
   }
 }
 
@@ -312,12 +321,9 @@ void RegistrationStage::RunFused(SequentialStats* stats) {
     step.T_i_j = imu.T_i_j;
     step.information = imu.information;
     imu_steps_.push_back(step);
-    // Products of many relative poses drift off SO(3) by round-off; keep the chain exactly rigid.
-    poses_[k].linear() = Eigen::Quaterniond(poses_[k].linear()).normalized().toRotationMatrix();
-    vision[k].linear() = Eigen::Quaterniond(vision[k].linear()).normalized().toRotationMatrix();
+    SettleStep(k);
+    MakeRigid(&vision[k]);
     imu_odometry_->AddFrame(time(k), poses_[k], vision[k], trusted, *imu_used);
-    const double dt = time(k) - time(k - 1);
-    velocities_[k] = (poses_[k].translation() - poses_[k - 1].translation()) / std::max(dt, 1e-6);
   }
 }
 

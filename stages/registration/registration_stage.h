@@ -102,6 +102,8 @@ class RegistrationStage {
   Edge Bridge(size_t k, const Edge& failed, const std::optional<PosePrediction>& prediction) const;
   void RunFused(class SequentialStats* stats);
   void RunVisionOnly(class SequentialStats* stats);
+  // After poses_[k] is set: makes it rigid and derives velocities_[k].
+  void SettleStep(size_t k);
 
   RunContext* ctx_;
   const SessionInfo* session_;
