@@ -66,7 +66,7 @@ cloud:
   normal_radius: 0.05              # neighbourhood of normals and colour gradients, m
   fpfh_radius: 0.1                 # neighbourhood of FPFH, m
   min_depth: 0.1                   # nearer depth is not used, m
-  max_depth: 2.5                   # farther depth is not used, m
+  max_depth: 1.8                   # farther depth is not used, m (its range-growing warp biases ICP, docs/registration.md)
   pixel_stride: 1                  # use every n-th pixel in x and y, px
   backend: recon                   # recon: our single-search steps (~15x faster); pcl: PCL's classes
 
@@ -80,6 +80,7 @@ registration:
   broken_sigma_translation: 0.5    # m, std of a bridged (broken) edge's translation
   broken_sigma_rotation: 0.5       # rad, std of a bridged (broken) edge's rotation
   gravity_window: 1                # s of IMU data averaged for the initial gravity
+  seed: 0                          # RANSAC seed: part of every pair's key, which seeds its samples
   refine: true                     # refine each RANSAC pose by reprojection error in both images
   refine_iterations: 10            # Gauss-Newton iterations of the refinement
   refine_huber_px: 2               # Huber threshold of the refinement, px
@@ -87,6 +88,9 @@ registration:
   agree_translation: 0.03          # m: 2d and 3d estimates closer than this (and agree_rotation) agree
   agree_rotation: 2                # degrees, see agree_translation
   fuse: true                       # agreeing 2d and 3d estimates: fuse by information (else take 3d)
+  calibrate_2d: true               # fused pairs: grow the 2d covariance by the session's 2d-3d disagreement factor (>= 1)
+  variance_factor_3d: 0.2          # calibration factor of the 3d covariance in the re-fusion (measured on synthetic data)
+  calibration_min_pairs: 20        # agreeing pairs needed to calibrate; fewer: factor 1
 
 # registration, matching: Hamming matching of ORB descriptors.
 matching:

@@ -22,7 +22,8 @@ void CloudOptions::Describe(OptionVisitor& v) {
   v.Field("normal_radius", &normal_radius, Range(1e-3, 1).Doc("neighbourhood of normals and colour gradients, m"));
   v.Field("fpfh_radius", &fpfh_radius, Range(1e-3, 1).Doc("neighbourhood of FPFH, m"));
   v.Field("min_depth", &min_depth, Range(0, 1000).Doc("nearer depth is not used, m"));
-  v.Field("max_depth", &max_depth, Range(0, 1000).Doc("farther depth is not used, m"));
+  v.Field("max_depth", &max_depth,
+          Range(0, 1000).Doc("farther depth is not used, m (its range-growing warp biases ICP, docs/registration.md)"));
   v.Field("pixel_stride", &pixel_stride, Range(1, 16).Doc("use every n-th pixel in x and y, px"));
   v.Field("backend", &backend,
           OneOf({"recon", "pcl"}).Doc("recon: our single-search steps (~15x faster); pcl: PCL's classes"));

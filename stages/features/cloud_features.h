@@ -28,7 +28,7 @@ struct CloudOptions {
   double normal_radius = 0.05;  // m, neighbourhood of the normal estimate (and of the colour gradient)
   double fpfh_radius = 0.10;    // m, neighbourhood of FPFH (about 5 voxels)
   double min_depth = 0.1;       // m, nearer depth is not used
-  double max_depth = 2.5;       // m, farther depth is not used (Kinect noise and distortion grow with z^2)
+  double max_depth = 1.8;       // m, farther depth is not used (Kinect noise and distortion grow with z^2)
   int pixel_stride = 1;         // use every n-th pixel in x and y before the voxel grid (speed)
   std::string backend = "recon";  // recon (own steps, PCL's definitions) | pcl (PCL's classes)
 

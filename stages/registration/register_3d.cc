@@ -2,7 +2,12 @@
 
 #include <fmt/format.h>
 
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 
 namespace recon {
 namespace {
@@ -79,11 +84,130 @@ Register3DResult Register3D(const CloudFeatures& ci, const CloudFeatures& cj, co
   return r;
 }
 
-Edge FuseEstimates(const Edge& a, const Edge& b) {
-  const Eigen::Isometry3d d = a.T_i_j.inverse() * b.T_i_j;
+namespace {
+
+// First-order Log of a^-1 b in edge.h's (rho, phi) order: enough for agreeing estimates.
+Eigen::Matrix<double, 6, 1> Difference(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b) {
+  const Eigen::Isometry3d d = a.inverse() * b;
   Eigen::Matrix<double, 6, 1> delta;
   const Eigen::AngleAxisd aa(d.linear());
-  delta << d.translation(), aa.angle() * aa.axis();  // first-order Log, enough for agreeing estimates
+  delta << d.translation(), aa.angle() * aa.axis();
+  return delta;
+}
+
+// The covariance of an information matrix; directions it does not see get a huge variance.
+Information6 CovarianceOf(const Information6& info) {
+  Eigen::SelfAdjointEigenSolver<Information6> eig(0.5 * (info + info.transpose()));
+  Eigen::Matrix<double, 6, 1> inv = eig.eigenvalues();
+  const double floor = std::max(1e-12, 1e-12 * inv.maxCoeff());
+  for (int k = 0; k < 6; ++k) inv(k) = 1.0 / std::max(inv(k), floor);
+  return eig.eigenvectors() * inv.asDiagonal() * eig.eigenvectors().transpose();
+}
+
+Information6 InformationOfJson(const nlohmann::json& j) {
+  Information6 info = Information6::Zero();
+  for (int r = 0; r < 6; ++r)
+    for (int c = 0; c < 6; ++c) info(r, c) = j.at(static_cast<size_t>(r * 6 + c)).get<double>();
+  return info;
+}
+
+constexpr char kAgreePath[] = "2d and 3d agree";
+
+}  // namespace
+
+std::optional<AgreeingPair> AgreeingPairOf(const Edge& combined) {
+  if (combined.method != "combined" || !combined.diagnostics.is_object()) return std::nullopt;
+  const std::string path = combined.diagnostics.value("path", "");
+  if (path.rfind(kAgreePath, 0) != 0) return std::nullopt;
+  const nlohmann::json& a = combined.diagnostics.at("2d");
+  const nlohmann::json& b = combined.diagnostics.at("3d");
+  AgreeingPair p;
+  p.T2d = IsometryFromJson(a.at("T_i_j"));
+  p.T3d = IsometryFromJson(b.at("T_i_j"));
+  p.info2d = InformationOfJson(a.at("information"));
+  p.info3d = InformationOfJson(b.at("information"));
+  return p;
+}
+
+Calibration2d Calibrate2dVariance(const std::vector<AgreeingPair>& pairs, double factor_3d, size_t min_pairs) {
+  Calibration2d out;
+  out.pairs = pairs.size();
+  if (pairs.size() < std::max<size_t>({min_pairs, 7, 1})) {
+    out.reason = fmt::format("{} agreeing pairs, fewer than the {} needed", pairs.size(), std::max<size_t>(min_pairs, 7));
+    return out;
+  }
+  struct Prepared {
+    Eigen::Matrix<double, 6, 1> d;
+    Information6 c2, c3;
+  };
+  std::vector<Prepared> prepared;
+  prepared.reserve(pairs.size());
+  Eigen::Matrix<double, 6, 1> mean = Eigen::Matrix<double, 6, 1>::Zero();
+  for (const AgreeingPair& p : pairs) {
+    prepared.push_back({Difference(p.T2d, p.T3d), CovarianceOf(p.info2d), factor_3d * CovarianceOf(p.info3d)});
+    mean += prepared.back().d;
+  }
+  const double n = static_cast<double>(prepared.size());
+  mean /= n;
+  Information6 scatter = Information6::Zero();
+  for (const Prepared& p : prepared) scatter += (p.d - mean) * (p.d - mean).transpose();
+  scatter /= n - 1;
+  out.bias_t2 = n * mean.dot(CovarianceOf(scatter) * mean);
+  constexpr double kChi2Quantile999Of6 = 22.458;
+  if (!(out.bias_t2 <= kChi2Quantile999Of6)) {
+    out.reason = fmt::format("2d and 3d differ systematically (Hotelling T^2 {:.1f} > {:.1f}): one is biased",
+                             out.bias_t2, kChi2Quantile999Of6);
+    return out;
+  }
+  std::vector<double> m2(prepared.size());
+  const auto median_at = [&](double s) {
+    for (size_t k = 0; k < prepared.size(); ++k) {
+      const Information6 sum = s * prepared[k].c2 + prepared[k].c3;
+      m2[k] = prepared[k].d.dot(sum.ldlt().solve(prepared[k].d));
+    }
+    std::nth_element(m2.begin(), m2.begin() + static_cast<std::ptrdiff_t>(m2.size() / 2), m2.end());
+    return m2[m2.size() / 2];
+  };
+  constexpr double kChi2Median6 = 5.348;  // median of chi-square with 6 degrees of freedom
+  // The sample median's standard deviation, 1 / (2 pdf(median) sqrt(n)), pdf = 0.1234 for 6 dof:
+  // only an excess of three of them counts (a 2D covariance that is a small part of the sum moves
+  // the median little, so noise alone would ask for a large factor).
+  const double margin = 3 * 4.052 / std::sqrt(n);
+  const double at_one = median_at(1.0);
+  if (!(at_one > kChi2Median6 + margin)) {
+    out.reason = fmt::format("differences within the claimed covariances (median Mahalanobis^2 {:.2f} <= {:.2f})",
+                             at_one, kChi2Median6 + margin);
+    return out;
+  }
+  // The median falls as s grows; bisect log10(s) in [0, 8].
+  double lo = 0, hi = 8;
+  if (!(median_at(std::pow(10.0, hi)) > kChi2Median6)) {
+    for (int it = 0; it < 40; ++it) {
+      const double mid = 0.5 * (lo + hi);
+      (median_at(std::pow(10.0, mid)) > kChi2Median6 ? lo : hi) = mid;
+    }
+  }
+  out.factor = std::pow(10.0, hi);
+  out.reason = fmt::format("median Mahalanobis^2 {:.2f} at factor 1", at_one);
+  return out;
+}
+
+void RefuseCombined(double factor_2d, double factor_3d, Edge* edge) {
+  const std::optional<AgreeingPair> p = AgreeingPairOf(*edge);
+  if (!p) return;
+  Edge a, b;
+  a.T_i_j = p->T2d;
+  a.information = p->info2d / factor_2d;
+  b.T_i_j = p->T3d;
+  b.information = p->info3d / factor_3d;
+  const Edge fused = FuseEstimates(a, b);
+  edge->T_i_j = fused.T_i_j;
+  edge->information = fused.information;
+  edge->diagnostics["variance_factors"] = {{"2d", factor_2d}, {"3d", factor_3d}};
+}
+
+Edge FuseEstimates(const Edge& a, const Edge& b) {
+  const Eigen::Matrix<double, 6, 1> delta = Difference(a.T_i_j, b.T_i_j);
   const Information6 sum = a.information + b.information;
   const Eigen::Matrix<double, 6, 1> step = sum.ldlt().solve(b.information * delta);
   Edge out = b;

@@ -4,6 +4,7 @@
 
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "pipeline/core/edge.h"
 #include "stages/features/cloud_features.h"
@@ -30,6 +31,9 @@ struct CombineOptions {
   double agree_translation = 0.03;  // m
   double agree_rotation_deg = 2.0;  // degrees
   bool fuse = true;                 // agreeing estimates: fuse them weighted by their information (else take 3d)
+  bool calibrate_2d = true;         // re-fuse agreeing pairs with calibrated covariances (Calibrate2dVariance)
+  double variance_factor_3d = 0.2;  // the 3D covariance's calibration factor (ICP's claimed sigma is ~2.2x its error)
+  int calibration_min_pairs = 20;   // fewer agreeing pairs: 2D factor 1
 };
 
 // The information-weighted mean of two estimates of one relative pose (a single Gauss-Newton step on
@@ -43,6 +47,35 @@ Edge FuseEstimates(const Edge& a, const Edge& b);
 // diagnostics["2d"] / ["3d"] summarise both estimates.
 Edge CombineEstimates(const Edge& e2d, const Edge& e3d, const CloudFeatures& ci, const CloudFeatures& cj,
                       const CombineOptions& options);
+
+// One pair's agreeing 2D and 3D estimates, as CombineEstimates recorded them.
+struct AgreeingPair {
+  Eigen::Isometry3d T2d, T3d;
+  Information6 info2d, info3d;
+};
+
+// The pair's agreeing estimates from a combined edge's diagnostics (path "2d and 3d agree"), if any.
+std::optional<AgreeingPair> AgreeingPairOf(const Edge& combined);
+
+// The factor s >= 1 by which the 2D covariances must grow for the 2D-3D differences d of a session's
+// agreeing pairs to be as large as their covariances say: median over pairs of
+// d^T (s C2d + f3 C3d)^-1 d = the chi-square(6) median, f3 = `factor_3d`. The reprojection
+// information treats every match as independent; on real sensors their errors are shared (rolling
+// shutter, depth distortion) and the 2D estimate claims ~6x too small a sigma (docs/registration.md).
+// The excess is blamed on 2D only while neither path is biased: when the mean difference is
+// significant (Hotelling T^2 above the chi-square(6) 99.9% quantile) the factor stays 1, as it does
+// when the differences are already within the covariances or there are fewer than `min_pairs` pairs.
+struct Calibration2d {
+  double factor = 1;     // the 2D covariance factor s
+  double bias_t2 = 0;    // Hotelling T^2 of the mean 2D-3D difference
+  size_t pairs = 0;      // agreeing pairs used
+  std::string reason;    // why the factor is what it is
+};
+Calibration2d Calibrate2dVariance(const std::vector<AgreeingPair>& pairs, double factor_3d, size_t min_pairs);
+
+// Re-fuses a combined edge's agreeing estimates with the 2D and 3D informations divided by their
+// factors; `edge` unchanged when its path is not an agreement.
+void RefuseCombined(double factor_2d, double factor_3d, Edge* edge);
 
 // A compact JSON summary of an edge (ok, reason, T, information, inliers, rmse and key diagnostics).
 nlohmann::json EdgeSummary(const Edge& e);

@@ -59,11 +59,18 @@ void RegistrationOptions::Describe(OptionVisitor& v) {
   v.Field("broken_sigma_rotation", &broken_sigma_rotation,
           Range(1e-3, 10).Doc("rad, std of a bridged (broken) edge's rotation"));
   v.Field("gravity_window", &gravity_window, Range(0.01, 60).Doc("s of IMU data averaged for the initial gravity"));
+  v.Field("seed", &seed, Range(0, 2147483647).Doc("RANSAC seed: part of every pair's key, which seeds its samples"));
   refine.Describe(v);
   v.Field("agree_translation", &combine.agree_translation,
           Range(0, 10).Doc("m: 2d and 3d estimates closer than this (and agree_rotation) agree"));
   v.Field("agree_rotation", &combine.agree_rotation_deg, Range(0, 180).Doc("degrees, see agree_translation"));
   v.Field("fuse", &combine.fuse, Any().Doc("agreeing 2d and 3d estimates: fuse by information (else take 3d)"));
+  v.Field("calibrate_2d", &combine.calibrate_2d,
+          Any().Doc("fused pairs: grow the 2d covariance by the session's 2d-3d disagreement factor (>= 1)"));
+  v.Field("variance_factor_3d", &combine.variance_factor_3d,
+          Range(1e-6, 1e6).Doc("calibration factor of the 3d covariance in the re-fusion (measured on synthetic data)"));
+  v.Field("calibration_min_pairs", &combine.calibration_min_pairs,
+          Range(1, 1e6).Doc("agreeing pairs needed to calibrate; fewer: factor 1"));
 }
 
 void RegistrationOptions::Check() const {}
@@ -203,7 +210,9 @@ void RegistrationStage::SettleStep(size_t k) {
 
 void RegistrationStage::RunVisionOnly(SequentialStats* stats) {
   const auto& frames = features_->frames();
+  std::vector<size_t> from(frames.size(), 0);  // the frame index each chain step starts from
   for (size_t k = 1; k < frames.size(); ++k) {
+    from[k] = k - 1;
     const auto prediction = Predict(k - 1, k);
     Edge edge = Pair(k - 1, k, prediction, stats);
     edges_.push_back(edge);
@@ -225,6 +234,7 @@ void RegistrationStage::RunVisionOnly(SequentialStats* stats) {
       ++failed_;
       if (second && second->ok) {
         ++stepped_;
+        from[k] = k - 2;
         poses_[k] = poses_[k - 2] * second->T_i_j;
         odometry_.push_back(*second);
       } else {
@@ -234,6 +244,27 @@ void RegistrationStage::RunVisionOnly(SequentialStats* stats) {
       }
     }
     SettleStep(k);
+  }
+  if (options_.mode == "combined" && options_.combine.fuse && options_.combine.calibrate_2d) {
+    // The 2D information is calibrated against the 3D one over the whole session, then every agreeing
+    // pair is fused again and the chain recomposed. The predictions that guided matching came from
+    // the uncalibrated chain; they are inputs of the cached pairs, so a re-run gives the same result.
+    std::vector<AgreeingPair> agreeing;
+    for (const Edge& e : odometry_)
+      if (const auto p = AgreeingPairOf(e)) agreeing.push_back(*p);
+    calibration_ = Calibrate2dVariance(agreeing, options_.combine.variance_factor_3d,
+                                       static_cast<size_t>(std::max(1, options_.combine.calibration_min_pairs)));
+    // Only a measured excess re-fuses: otherwise (bias, too few pairs, already consistent) the pairs
+    // keep the fusion of their model informations.
+    if (calibration_.factor > 1) {
+      const double f2 = calibration_.factor, f3 = options_.combine.variance_factor_3d;
+      for (Edge& e : edges_) RefuseCombined(f2, f3, &e);
+      for (size_t k = 1; k < frames.size(); ++k) {
+        RefuseCombined(f2, f3, &odometry_[k - 1]);
+        poses_[k] = poses_[from[k]] * odometry_[k - 1].T_i_j;
+        SettleStep(k);
+      }
+    }
   }
 }
 
@@ -339,6 +370,8 @@ void RegistrationStage::Run() {
   imu_steps_.clear();
   vote_rules_.clear();
   failed_ = stepped_ = bridged_ = 0;
+  calibration_ = Calibration2d();
+  calibration_.reason = "not calibrated (only the combined chain without IMU fusion is)";
   timings_ = nlohmann::json::array();
   if (use_imu_ || fuse_)
     gravity_ = EstimateGravityInCamera(session_->imu, session_->frames[frames[0]].t, options_.gravity_window,
@@ -362,6 +395,12 @@ void RegistrationStage::Run() {
                {"broken", bridged_},
                {"imu_prediction", use_imu_ || fuse_},
                {"fusion", fuse_ ? "vote" : "none"},
+               {"calibration_2d",
+                {{"variance_factor_2d", calibration_.factor},
+                 {"variance_factor_3d", options_.combine.variance_factor_3d},
+                 {"agreeing_pairs", calibration_.pairs},
+                 {"bias_t2", calibration_.bias_t2},
+                 {"reason", calibration_.reason}}},
                {"median_match_ms", Median(match_ms_)},
                {"median_ransac_ms", Median(ransac_ms_)},
                {"median_global_ms", Median(global_ms_)},

@@ -43,6 +43,7 @@ struct RegistrationOptions {
   double broken_sigma_translation = 0.5;       // m, standard deviation given to a bridged (broken) edge
   double broken_sigma_rotation = 0.5;          // rad, standard deviation given to a bridged (broken) edge
   double gravity_window = 1.0;                 // s of IMU data averaged for the initial gravity direction
+  int seed = 0;                                // part of every pair's cache key, which seeds its RANSAC
   RefineOptions refine;                        // reprojection refinement of each RANSAC pose
   CombineOptions combine;                      // when 2d and 3d estimates agree
 
@@ -122,6 +123,7 @@ class RegistrationStage {
   std::vector<ImuStep> imu_steps_;
   std::map<std::string, int> vote_rules_;
   size_t failed_ = 0, stepped_ = 0, bridged_ = 0;
+  Calibration2d calibration_;  // of the combined chain's 2D covariances
   Information6 broken_info_ = Information6::Zero();
   Eigen::Vector3d gravity_ = Eigen::Vector3d::Zero();
 

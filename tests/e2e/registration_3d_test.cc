@@ -1,6 +1,7 @@
 // 3D registration and the 2D/3D combination on real TUM data (issue: 3D registration, "must show").
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 
 #include "tests/e2e/e2e_support.h"
@@ -44,20 +45,31 @@ TEST(Registration3dTest, CabinetConsecutivePairsWithinFiveCentimetresAndThreeDeg
   EXPECT_GE(rate["combined"], 0.90);
 }
 
-TEST(Registration3dTest, TeddyCombinedOdometryAteBelowThreeCentimetres) {
+TEST(Registration3dTest, TeddyCombinedOdometryAteBelowThreeCentimetresAndBelow2d) {
+  // One run's ATE depends on the RANSAC draws (2D alone: 0.017-0.033 m over 8 seeds), so the modes
+  // are compared by their median over three seeds.
   TempDir work;
-  const auto two_d = RunMode(Teddy(), work.path(), "teddy_2d", {"registration.mode=2d"});
-  const auto combined = RunMode(Teddy(), work.path(), "teddy_combined", {"registration.mode=combined"});
-  const double ate_2d = OdometryAte(two_d);
-  const double ate_combined = OdometryAte(combined);
-  std::printf("teddy ATE: 2d %.4f m, combined %.4f m\n", ate_2d, ate_combined);
-  RecordProperty("ate_2d", std::to_string(ate_2d));
-  RecordProperty("ate_combined", std::to_string(ate_combined));
-  EXPECT_LE(ate_combined, 0.03);
-  // Not asserted, reported: whether the combination beats 2D alone (on teddy it does not yet; see
-  // docs/registration.md, "3D on real Kinect depth").
-  RecordProperty("combined_below_2d", ate_combined < ate_2d ? "yes" : "no");
-  EXPECT_EQ(StageOf(combined, "registration")["summary"]["broken"], 0);
+  std::vector<double> ate_2d, ate_combined;
+  for (int seed = 0; seed < 3; ++seed) {
+    const std::string s = "registration.seed=" + std::to_string(seed);
+    const auto two_d = RunMode(Teddy(), work.path(), "teddy_2d_" + std::to_string(seed), {"registration.mode=2d", s});
+    const auto combined =
+        RunMode(Teddy(), work.path(), "teddy_combined_" + std::to_string(seed), {"registration.mode=combined", s});
+    ate_2d.push_back(OdometryAte(two_d));
+    ate_combined.push_back(OdometryAte(combined));
+    std::printf("teddy ATE, seed %d: 2d %.4f m, combined %.4f m (2d variance factor %.1f)\n", seed, ate_2d.back(),
+                ate_combined.back(),
+                StageOf(combined, "registration")["summary"]["calibration_2d"]["variance_factor_2d"].get<double>());
+    EXPECT_LE(ate_combined.back(), 0.03) << "seed " << seed;
+    EXPECT_EQ(StageOf(combined, "registration")["summary"]["broken"], 0) << "seed " << seed;
+    // Teddy's agreeing pairs show 2D's claimed covariance too small and no bias between the paths.
+    EXPECT_GT(StageOf(combined, "registration")["summary"]["calibration_2d"]["variance_factor_2d"].get<double>(), 1.0);
+  }
+  std::sort(ate_2d.begin(), ate_2d.end());
+  std::sort(ate_combined.begin(), ate_combined.end());
+  RecordProperty("ate_2d_median", std::to_string(ate_2d[1]));
+  RecordProperty("ate_combined_median", std::to_string(ate_combined[1]));
+  EXPECT_LT(ate_combined[1], ate_2d[1]);
 }
 
 TEST(Registration3dTest, TeddyColouredAndPointToPlaneIcpRelativePoseErrors) {

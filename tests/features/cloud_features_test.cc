@@ -66,7 +66,8 @@ const CloudFeatures& TeddyCloud() {
 
 TEST(CloudFeaturesTest, TeddyHasAFewThousandPointsWithConsistentArrays) {
   const CloudFeatures& c = TeddyCloud();
-  EXPECT_GT(c.size(), 2000u);
+  // Within cloud.max_depth (1.8 m) frame 20 holds the bear and its box: ~1,400 points at 2 cm.
+  EXPECT_GT(c.size(), 1000u);
   EXPECT_LT(c.size(), 20000u);
   EXPECT_EQ(c.normals.size(), c.size());
   EXPECT_EQ(c.intensity.size(), c.size());
@@ -299,7 +300,7 @@ TEST(CloudFeaturesTest, RadiiInEitherOrder) {
   o.normal_radius = 0.06;
   o.fpfh_radius = 0.04;
   const CloudFeatures c = ComputeCloudFeatures(f.bgr, f.depth, TeddyIntrinsics(), o);
-  ASSERT_GT(c.size(), 2000u);
+  ASSERT_GT(c.size(), 1000u);
   for (size_t i = 0; i < c.size(); ++i) {
     float sum = 0;
     for (float h : c.fpfh[i]) sum += h;

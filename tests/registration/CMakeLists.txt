@@ -8,3 +8,4 @@ recon_add_test(global_registration_test SOURCES global_registration_test.cc glob
   global_registration_teddy_test.cc
   DEPS stage_registration_3d recon_eval opencv_imgcodecs)
 recon_add_test(imu_fusion_unit_test SOURCES imu_fusion_unit_test.cc DEPS stage_registration recon_synth)
+recon_add_test(combine_calibration_test SOURCES combine_calibration_test.cc DEPS stage_registration)
