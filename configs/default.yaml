@@ -66,6 +66,7 @@ cloud:
   normal_radius: 0.05              # neighbourhood of normals and colour gradients, m
   fpfh_radius: 0.1                 # neighbourhood of FPFH, m
   min_depth: 0.1                   # nearer depth is not used, m
+  fpfh: on_demand                  # FPFH when global registration needs them, or in every cloud
   max_depth: 1.8                   # farther depth is not used, m (its range-growing warp biases ICP, docs/registration.md)
   pixel_stride: 1                  # use every n-th pixel in x and y, px
   backend: recon                   # recon: our single-search steps (~15x faster); pcl: PCL's classes

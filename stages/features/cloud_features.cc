@@ -22,6 +22,8 @@ void CloudOptions::Describe(OptionVisitor& v) {
   v.Field("normal_radius", &normal_radius, Range(1e-3, 1).Doc("neighbourhood of normals and colour gradients, m"));
   v.Field("fpfh_radius", &fpfh_radius, Range(1e-3, 1).Doc("neighbourhood of FPFH, m"));
   v.Field("min_depth", &min_depth, Range(0, 1000).Doc("nearer depth is not used, m"));
+  v.Field("fpfh", &fpfh,
+          OneOf({"on_demand", "always"}).Doc("FPFH when global registration needs them, or in every cloud"));
   v.Field("max_depth", &max_depth,
           Range(0, 1000).Doc("farther depth is not used, m (its range-growing warp biases ICP, docs/registration.md)"));
   v.Field("pixel_stride", &pixel_stride, Range(1, 16).Doc("use every n-th pixel in x and y, px"));
@@ -34,6 +36,7 @@ void CloudOptions::Check() const {
   if (!(voxel_size >= 1e-3 && voxel_size <= 1)) throw OptionError("voxel_size", "must be in [0.001, 1] (m)");
   if (!(normal_radius >= 1e-3 && normal_radius <= 1))
     throw OptionError("normal_radius", "must be in [0.001, 1] (m)");
+  if (fpfh != "on_demand" && fpfh != "always") throw OptionError("fpfh", "must be 'on_demand' or 'always'");
   if (!(fpfh_radius >= 1e-3 && fpfh_radius <= 1)) throw OptionError("fpfh_radius", "must be in [0.001, 1] (m)");
   if (!(min_depth >= 0)) throw OptionError("min_depth", "must be >= 0 (m)");
   if (!(max_depth > min_depth && max_depth <= 1000))
@@ -231,21 +234,41 @@ CloudFeatures ComputeCloudFeatures(const cv::Mat& bgr, const cv::Mat& depth_m, c
   const bool pcl = options.backend == "pcl";
   const cloud::VoxelCloud voxels =
       pcl ? cloud::DownsamplePcl(bgr, depth_m, K, options) : cloud::Downsample(bgr, depth_m, K, options);
-  const cloud::Neighbours nb = cloud::FindNeighbours(voxels, options.normal_radius, options.fpfh_radius);
+  // The PCL backend is the reference: it always computes them.
+  const bool with_fpfh = pcl || options.fpfh == "always";
+  out.fpfh_radius = options.fpfh_radius;
+  const cloud::Neighbours nb =
+      cloud::FindNeighbours(voxels, options.normal_radius, with_fpfh ? options.fpfh_radius : options.normal_radius);
   const std::vector<Eigen::Vector3f> normals = pcl ? cloud::EstimateNormalsPcl(voxels, options.normal_radius)
                                                    : cloud::EstimateNormals(voxels, nb, options.normal_radius);
-  const std::vector<FpfhDescriptor> fpfh = pcl ? cloud::ComputeFpfhPcl(voxels, normals, options.fpfh_radius)
-                                               : cloud::ComputeFpfh(voxels, normals, nb, options.fpfh_radius);
-  const std::vector<int> usable = cloud::UsablePoints(normals, fpfh);
+  std::vector<FpfhDescriptor> fpfh;
+  std::vector<int> usable;
+  if (with_fpfh) {
+    fpfh = pcl ? cloud::ComputeFpfhPcl(voxels, normals, options.fpfh_radius)
+               : cloud::ComputeFpfh(voxels, normals, nb, options.fpfh_radius);
+    usable = cloud::UsablePoints(normals, fpfh);
+  } else {
+    for (size_t i = 0; i < normals.size(); ++i)
+      if (normals[i].allFinite()) usable.push_back(static_cast<int>(i));
+  }
   out.colour_gradient = cloud::ComputeColourGradients(voxels, normals, nb, options.normal_radius, usable);
   out.points.reserve(usable.size());
   for (const int i : usable) {
     out.points.push_back(voxels.points[i]);
     out.normals.push_back(normals[i]);
     out.intensity.push_back(voxels.intensity[i]);
-    out.fpfh.push_back(fpfh[i]);
+    if (with_fpfh) out.fpfh.push_back(fpfh[i]);
   }
   return out;
+}
+
+void EnsureFpfh(CloudFeatures* cloud) {
+  if (cloud->has_fpfh() || !(cloud->fpfh_radius > 0) || cloud->normals.size() != cloud->size()) return;
+  cloud::VoxelCloud voxels;
+  voxels.points = cloud->points;
+  voxels.intensity = cloud->intensity;
+  const cloud::Neighbours nb = cloud::FindNeighbours(voxels, cloud->fpfh_radius, cloud->fpfh_radius);
+  cloud->fpfh = cloud::ComputeFpfh(voxels, cloud->normals, nb, cloud->fpfh_radius);
 }
 
 }  // namespace recon

@@ -31,6 +31,7 @@ struct CloudOptions {
   double max_depth = 1.8;       // m, farther depth is not used (Kinect noise and distortion grow with z^2)
   int pixel_stride = 1;         // use every n-th pixel in x and y before the voxel grid (speed)
   std::string backend = "recon";  // recon (own steps, PCL's definitions) | pcl (PCL's classes)
+  std::string fpfh = "on_demand";  // on_demand (EnsureFpfh when global registration needs them) | always
 
   void Describe(OptionVisitor& v);
   void Check() const;  // throws OptionError(field, message)
@@ -46,16 +47,26 @@ struct CloudFeatures {
   std::vector<Eigen::Vector3f> normals;           // unit, oriented towards the camera
   std::vector<float> intensity;                   // [0, 1], mean of the voxel's pixels (0.299 R + 0.587 G + 0.114 B)
   std::vector<Eigen::Vector3f> colour_gradient;   // d_p of Park et al. eq. 10: intensity gradient on the tangent plane, 1/m
-  std::vector<FpfhDescriptor> fpfh;               // one histogram per point
+  std::vector<FpfhDescriptor> fpfh;               // one histogram per point, or none (cloud.fpfh: on_demand)
+  double fpfh_radius = 0;                         // m, the radius of `fpfh`, or to compute them at
 
   size_t size() const { return points.size(); }
+  bool has_fpfh() const { return fpfh.size() == points.size(); }
 };
 
 // Builds a keyframe's cloud from a BGR image and its filtered depth (CV_32FC1, metres, 0 invalid),
-// with the undistorted intrinsics K. Points whose normal or FPFH cannot be estimated (too few
-// neighbours) are dropped. Deterministic; single-threaded (frames run in parallel).
+// with the undistorted intrinsics K. Points whose normal (or, with cloud.fpfh "always", FPFH) cannot
+// be estimated (too few neighbours) are dropped. With "on_demand" (the default) the cloud has no FPFH:
+// only global registration reads them, and the chain rarely needs it, while they took half of the
+// stage's time and three quarters of its cache. Deterministic; single-threaded (frames run in parallel).
 CloudFeatures ComputeCloudFeatures(const cv::Mat& bgr, const cv::Mat& depth_m, const Intrinsics& K,
                                    const CloudOptions& options);
+
+// Computes the FPFH of a cloud built without them, over its own points at cloud->fpfh_radius (the
+// same definition; its neighbourhoods lack only the voxels the cloud dropped for having no normal).
+// Points with an all-zero histogram (no neighbour) stay, and global registration skips them. No-op
+// when the cloud has its FPFH, or has no radius or normals to compute them from.
+void EnsureFpfh(CloudFeatures* cloud);
 
 // Versioned binary blob ("RCLD" magic, version, checksum) for the cache.
 std::string EncodeCloud(const CloudFeatures& cloud);

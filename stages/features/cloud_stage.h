@@ -17,7 +17,7 @@ namespace recon {
 class CloudStage {
  public:
   static constexpr const char* kName = "features_3d";
-  static constexpr int kVersion = 1;
+  static constexpr int kVersion = 2;  // 2: FPFH on demand (blob v2)
 
   CloudStage(RunContext* ctx, const DecodeStage& decode, const DepthFilterStage& depth, const CloudOptions& options,
              bool enabled);

@@ -19,6 +19,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <random>
 #include <unordered_map>
 #include <utility>
@@ -84,6 +85,9 @@ DescriptorRows UsableDescriptors(const CloudFeatures& c) {
   for (size_t k = 0; k < c.size(); ++k) {
     const auto finite = [](float x) { return std::isfinite(x); };
     if (!c.points[k].allFinite() || !std::all_of(c.fpfh[k].begin(), c.fpfh[k].end(), finite)) continue;
+    float sum = 0;
+    for (float h : c.fpfh[k]) sum += h;
+    if (!(sum > 0)) continue;  // no neighbour: an empty histogram (on-demand FPFH keep such points)
     rows.point.push_back(static_cast<int>(k));
     rows.values.insert(rows.values.end(), c.fpfh[k].begin(), c.fpfh[k].end());
   }
@@ -487,9 +491,23 @@ GlobalResult AlignMatches(const CloudFeatures& target, const CloudFeatures& sour
 GlobalResult AlignGlobal(const CloudFeatures& target, const CloudFeatures& source, const GlobalOptions& options,
                          uint64_t seed) {
   GlobalResult r;
-  for (const std::string& why : {Unusable(target, "target"), Unusable(source, "source")})
+  // Clouds built with cloud.fpfh "on_demand" get their FPFH here, on copies.
+  std::optional<CloudFeatures> target_copy, source_copy;
+  const CloudFeatures* t = &target;
+  const CloudFeatures* s = &source;
+  if (!target.has_fpfh() && target.fpfh_radius > 0) {
+    target_copy = target;
+    EnsureFpfh(&*target_copy);
+    t = &*target_copy;
+  }
+  if (!source.has_fpfh() && source.fpfh_radius > 0) {
+    source_copy = source;
+    EnsureFpfh(&*source_copy);
+    s = &*source_copy;
+  }
+  for (const std::string& why : {Unusable(*t, "target"), Unusable(*s, "source")})
     if (!why.empty()) return Failed(r, why);
-  return AlignMatches(target, source, MatchFpfh(target, source, options), options, seed);
+  return AlignMatches(*t, *s, MatchFpfh(*t, *s, options), options, seed);
 }
 
 }  // namespace recon

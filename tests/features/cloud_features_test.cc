@@ -54,12 +54,19 @@ Rgbd LoadTeddy(int index) {
   return {};
 }
 
+// Options that compute FPFH in the cloud (cloud.fpfh "always"), for the tests that read them.
+CloudOptions WithFpfh() {
+  CloudOptions o;
+  o.fpfh = "always";
+  return o;
+}
+
 // The teddy frame's cloud, computed once for the tests that only read it.
 const CloudFeatures& TeddyCloud() {
   static const CloudFeatures cloud = [] {
     const Rgbd f = LoadTeddy(20);
     EXPECT_FALSE(f.depth.empty()) << "teddy frame not found under " << test::SharedDataDir();
-    return ComputeCloudFeatures(f.bgr, f.depth, TeddyIntrinsics(), CloudOptions());
+    return ComputeCloudFeatures(f.bgr, f.depth, TeddyIntrinsics(), WithFpfh());
   }();
   return cloud;
 }
@@ -296,7 +303,7 @@ TEST(CloudFeaturesTest, PixelStrideThinsTheInput) {
 // FPFH over a smaller radius than the normals: the steps read the inner part of the pair lists.
 TEST(CloudFeaturesTest, RadiiInEitherOrder) {
   const Rgbd f = LoadTeddy(20);
-  CloudOptions o;
+  CloudOptions o = WithFpfh();
   o.normal_radius = 0.06;
   o.fpfh_radius = 0.04;
   const CloudFeatures c = ComputeCloudFeatures(f.bgr, f.depth, TeddyIntrinsics(), o);
@@ -311,9 +318,11 @@ TEST(CloudFeaturesTest, RadiiInEitherOrder) {
 
 TEST(CloudFeaturesTest, DeterministicBytes) {
   const Rgbd f = LoadTeddy(20);
-  const std::string first = EncodeCloud(ComputeCloudFeatures(f.bgr, f.depth, TeddyIntrinsics(), CloudOptions()));
+  const std::string first = EncodeCloud(ComputeCloudFeatures(f.bgr, f.depth, TeddyIntrinsics(), WithFpfh()));
   EXPECT_EQ(first, EncodeCloud(TeddyCloud()));
-  EXPECT_EQ(first, EncodeCloud(ComputeCloudFeatures(f.bgr, f.depth, TeddyIntrinsics(), CloudOptions())));
+  EXPECT_EQ(first, EncodeCloud(ComputeCloudFeatures(f.bgr, f.depth, TeddyIntrinsics(), WithFpfh())));
+  const std::string lazy = EncodeCloud(ComputeCloudFeatures(f.bgr, f.depth, TeddyIntrinsics(), CloudOptions()));
+  EXPECT_EQ(lazy, EncodeCloud(ComputeCloudFeatures(f.bgr, f.depth, TeddyIntrinsics(), CloudOptions())));
 }
 
 TEST(CloudFeaturesTest, BlobRoundTripIsExact) {
@@ -374,6 +383,50 @@ TEST(CloudFeaturesTest, DegenerateDepthGivesEmptyOrTinyCloud) {
   EXPECT_EQ(ComputeCloudFeatures(bgr, out_of_range, K, options).size(), 0u);
 }
 
+// cloud.fpfh "on_demand" (the default) leaves the FPFH out; EnsureFpfh then computes what "always"
+// would have put there, for the points both keep.
+TEST(CloudFeaturesTest, OnDemandFpfhMatchesTheAlwaysCloud) {
+  const Rgbd f = LoadTeddy(20);
+  const CloudFeatures lazy = ComputeCloudFeatures(f.bgr, f.depth, TeddyIntrinsics(), CloudOptions());
+  const CloudFeatures& eager = TeddyCloud();
+  EXPECT_TRUE(lazy.fpfh.empty());
+  EXPECT_FALSE(lazy.has_fpfh());
+  EXPECT_DOUBLE_EQ(lazy.fpfh_radius, CloudOptions().fpfh_radius);
+  // The blob keeps the radius and the absence of FPFH.
+  CloudFeatures back;
+  std::string error;
+  ASSERT_TRUE(DecodeCloud(EncodeCloud(lazy), &back, &error)) << error;
+  EXPECT_TRUE(back.fpfh.empty());
+  EXPECT_EQ(back.size(), lazy.size());
+  EXPECT_DOUBLE_EQ(back.fpfh_radius, lazy.fpfh_radius);
+  // "always" drops the points whose histogram is empty; "on_demand" keeps every point with a normal.
+  ASSERT_GE(lazy.size(), eager.size());
+  EXPECT_LT(lazy.size() - eager.size(), eager.size() / 100 + 1);
+  CloudFeatures ensured = lazy;
+  EnsureFpfh(&ensured);
+  ASSERT_TRUE(ensured.has_fpfh());
+  std::map<std::tuple<float, float, float>, size_t> index;
+  for (size_t k = 0; k < ensured.size(); ++k) index[{ensured.points[k].x(), ensured.points[k].y(), ensured.points[k].z()}] = k;
+  size_t same = 0;
+  for (size_t k = 0; k < eager.size(); ++k) {
+    const auto it = index.find({eager.points[k].x(), eager.points[k].y(), eager.points[k].z()});
+    ASSERT_NE(it, index.end()) << "point " << k << " of the always-cloud is missing on demand";
+    float diff = 0;
+    for (int b = 0; b < kFpfhSize; ++b) diff = std::max(diff, std::abs(eager.fpfh[k][b] - ensured.fpfh[it->second][b]));
+    same += diff < 1e-3f;
+  }
+  // Neighbourhoods differ only by the few dropped points.
+  EXPECT_GT(same, eager.size() * 97 / 100) << same << " of " << eager.size();
+  // A cloud that has its FPFH, or no radius, is left alone.
+  CloudFeatures again = ensured;
+  EnsureFpfh(&again);
+  EXPECT_EQ(again.fpfh, ensured.fpfh);
+  CloudFeatures no_radius = lazy;
+  no_radius.fpfh_radius = 0;
+  EnsureFpfh(&no_radius);
+  EXPECT_TRUE(no_radius.fpfh.empty());
+}
+
 TEST(CloudFeaturesTest, OptionsCheckNamesTheField) {
   CloudOptions o;
   EXPECT_NO_THROW(o.Check());
@@ -390,7 +443,15 @@ TEST(CloudFeaturesTest, OptionsCheckNamesTheField) {
   o = CloudOptions();
   o.pixel_stride = 0;
   EXPECT_THROW(o.Check(), OptionError);
-  EXPECT_EQ(FieldNames([&](OptionVisitor& v) { o.Describe(v); }).size(), 8u);
+  o = CloudOptions();
+  o.fpfh = "sometimes";
+  try {
+    o.Check();
+    FAIL() << "fpfh 'sometimes' accepted";
+  } catch (const OptionError& e) {
+    EXPECT_EQ(e.key(), "fpfh");
+  }
+  EXPECT_EQ(FieldNames([&](OptionVisitor& v) { o.Describe(v); }).size(), 9u);
 }
 
 }  // namespace
@@ -404,7 +465,7 @@ TEST(CloudFeaturesTest, PclBackendGivesTheSameCloud) {
   ASSERT_FALSE(f.depth.empty());
   CloudOptions pcl;
   pcl.backend = "pcl";
-  const CloudFeatures ours = ComputeCloudFeatures(f.bgr, f.depth, TeddyIntrinsics(), CloudOptions());
+  const CloudFeatures ours = ComputeCloudFeatures(f.bgr, f.depth, TeddyIntrinsics(), WithFpfh());
   const CloudFeatures theirs = ComputeCloudFeatures(f.bgr, f.depth, TeddyIntrinsics(), pcl);
   ASSERT_GT(ours.size(), 1000u);
   // The same voxels survive (PCL orders them differently, and a handful of ties may differ).
