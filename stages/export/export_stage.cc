@@ -122,10 +122,17 @@ void ExportStage::Run(const std::filesystem::path& out_dir) {
   };
   const ExportOptions& eo = config_.export_options;
   const StageKey tsdf_key = key_of("tsdf", CanonicalOf(config_.tsdf));
+  // The surface (marching cubes, every component) depends on min_weight only; the mesh adds the
+  // clean-up and the writers' options.
+  KeyBuilder surface_kb(kName, kVersion);
+  surface_kb.Value("artefact", "surface")
+      .Value("min_weight", fmt::format("{:.17g}", config_.mesh.min_weight))
+      .Input("tsdf", tsdf_key.digest);
+  const StageKey surface_key = MakeKey(surface_kb);
   KeyBuilder mesh_kb(kName, kVersion);
   mesh_kb.Value("artefact", "mesh")
       .Options(CanonicalOf(config_.mesh) + "|" + CanonicalOf(config_.gltf))
-      .Input("tsdf", tsdf_key.digest);
+      .Input("surface", surface_key.digest);
   const StageKey mesh_key = MakeKey(mesh_kb);
   const StageKey octomap_key = key_of("octomap", CanonicalOf(config_.octomap) + "|" + CanonicalOf(config_.occupancy));
   // The cloud uses one TSDF option, its depth range: only that enters its key.
@@ -142,7 +149,8 @@ void ExportStage::Run(const std::filesystem::path& out_dir) {
   std::unique_ptr<TsdfVolume> volume;
   std::unique_ptr<OctoMapBuilder> octomap;
   std::unique_ptr<CloudCells> cloud;
-  if (eo.mesh && !cached(mesh_key) && !cached(tsdf_key)) volume = std::make_unique<TsdfVolume>(config_.tsdf);
+  if (eo.mesh && !cached(mesh_key) && !cached(surface_key) && !cached(tsdf_key))
+    volume = std::make_unique<TsdfVolume>(config_.tsdf);
   if (eo.octomap && !cached(octomap_key)) octomap = std::make_unique<OctoMapBuilder>(config_.octomap);
   if (eo.cloud && !cached(cloud_key)) cloud = std::make_unique<CloudCells>();
   if (volume || octomap || cloud) FuseFrames(K, volume.get(), octomap.get(), cloud.get());
@@ -167,53 +175,82 @@ void ExportStage::Run(const std::filesystem::path& out_dir) {
   if (eo.mesh) {
     // Both keys always, so that the stage's keys and digest do not depend on what the cache held.
     stats.Add(tsdf_key.digest, "tsdf");
+    stats.Add(surface_key.digest, "surface");
     stats.Add(mesh_key.digest, "mesh");
-    bool tsdf_hit = false, mesh_hit = false;
-    bool tsdf_used = false;
+    bool tsdf_hit = false, surface_hit = false, mesh_hit = false;
+    bool tsdf_used = false, surface_used = false;
     const Artefact mesh = GetOrCompute<Artefact>(
         ctx_, kName, kVersion, mesh_key,
         [&]() {
-          // The volume is needed only when the mesh is not cached.
-          tsdf_used = true;
-          // The volume itself is the item (no copy of the 10-100 MB blob through an Artefact): the
-          // one just fused, or the cached one deserialised straight from its (mapped) file.
-          using Volume = std::shared_ptr<const TsdfVolume>;
-          const Volume v = GetOrCompute<Volume>(
-              ctx_, kName, kVersion, tsdf_key,
+          surface_used = true;
+          using Surface = std::shared_ptr<const Mesh>;
+          const Surface surface = GetOrCompute<Surface>(
+              ctx_, kName, kVersion, surface_key,
               [&]() {
-                if (!volume) {  // the mesh entry was damaged after all
-                  volume = std::make_unique<TsdfVolume>(config_.tsdf);
-                  FuseFrames(K, volume.get(), nullptr, nullptr);
-                }
-                return Volume(Volume(), volume.get());  // not owning: `volume` outlives it
+                // The volume is needed only when the surface is not cached.
+                tsdf_used = true;
+                // The volume itself is the item (no copy of the 10-100 MB blob through an Artefact):
+                // the one just fused, or the cached one deserialised straight from its (mapped) file.
+                using Volume = std::shared_ptr<const TsdfVolume>;
+                const Volume v = GetOrCompute<Volume>(
+                    ctx_, kName, kVersion, tsdf_key,
+                    [&]() {
+                      if (!volume) {  // the mesh or surface entry was damaged after all
+                        volume = std::make_unique<TsdfVolume>(config_.tsdf);
+                        FuseFrames(K, volume.get(), nullptr, nullptr);
+                      }
+                      return Volume(Volume(), volume.get());  // not owning: `volume` outlives it
+                    },
+                    [&](const Volume& vol, EntryWriter* w) {
+                      w->AddFile("tsdf.bin", vol->Serialize());
+                      w->SetMeta({{"blocks", vol->blocks()}, {"voxels_observed", vol->voxels_observed()},
+                                  {"frames", frames_.size()}});
+                    },
+                    [&](const CacheEntry& e) {
+                      auto loaded = std::make_shared<TsdfVolume>(config_.tsdf);
+                      std::string error;
+                      if (!TsdfVolume::Deserialize(e.File("tsdf.bin"), loaded.get(), &error))
+                        throw std::runtime_error("tsdf.bin: " + error);
+                      return Volume(std::move(loaded));
+                    },
+                    &stats, &tsdf_hit);
+                return std::make_shared<const Mesh>(ExtractSurface(*v, config_.mesh));
               },
-              [&](const Volume& vol, EntryWriter* w) {
-                w->AddFile("tsdf.bin", vol->Serialize());
-                w->SetMeta({{"blocks", vol->blocks()}, {"voxels_observed", vol->voxels_observed()},
-                            {"frames", frames_.size()}});
+              [](const Surface& m, EntryWriter* w) {
+                w->AddFile("surface.bin", EncodeMesh(*m));
+                w->SetMeta({{"vertices", m->vertices.size()}, {"triangles", m->triangles.size()}});
               },
-              [&](const CacheEntry& e) {
-                auto loaded = std::make_shared<TsdfVolume>(config_.tsdf);
+              [](const CacheEntry& e) {
+                auto m = std::make_shared<Mesh>();
                 std::string error;
-                if (!TsdfVolume::Deserialize(e.File("tsdf.bin"), loaded.get(), &error))
-                  throw std::runtime_error("tsdf.bin: " + error);
-                return Volume(std::move(loaded));
+                if (!DecodeMesh(e.File("surface.bin"), m.get(), &error)) throw std::runtime_error("surface.bin: " + error);
+                return Surface(std::move(m));
               },
-              &stats, &tsdf_hit);
-          const Mesh m = ExtractMesh(*v, config_.mesh);
+              &stats, &surface_hit);
+          Mesh m = *surface;
+          FinishMesh(config_.mesh, &m);
           Artefact a;
-          a.files["mesh.glb"] = EncodeGlb(m, config_.gltf);
-          a.files["mesh.ply"] = EncodeMeshPly(m);
+          // The two encodings side by side (each is single-threaded).
+          std::string glb, ply;
+          tbb::parallel_invoke([&] { glb = EncodeGlb(m, config_.gltf); }, [&] { ply = EncodeMeshPly(m); });
+          a.files["mesh.glb"] = std::move(glb);
+          a.files["mesh.ply"] = std::move(ply);
           a.meta = {{"vertices", m.vertices.size()}, {"triangles", m.triangles.size()}, {"up_axis", config_.gltf.up_axis}};
           return a;
         },
         SaveArtefact, LoadArtefact, &stats, &mesh_hit);
     volume.reset();
     write("mesh", mesh, mesh_hit);
+    // A cached entry stands for what it was made from: counted as a hit, not looked up.
+    if (surface_used) {
+      artefacts["surface"] = {{"cache", surface_hit ? "hit" : "computed"}};
+    } else {
+      stats.Hit();
+      artefacts["surface"] = {{"cache", "not needed"}};
+    }
     if (tsdf_used) {
       artefacts["tsdf"] = {{"cache", tsdf_hit ? "hit" : "computed"}};
     } else {
-      // The cached mesh stands for its volume: counted as a hit, not looked up.
       stats.Hit();
       artefacts["tsdf"] = {{"cache", "not needed"}};
     }

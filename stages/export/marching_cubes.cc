@@ -5,8 +5,10 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <cstring>
 #include <tuple>
 
+#include "pipeline/core/hash.h"
 #include "stages/export/mesh_cleanup.h"
 
 namespace recon {
@@ -239,6 +241,91 @@ bool KeyLess(const Eigen::Vector3i& a, const Eigen::Vector3i& b) {
 }  // namespace
 
 Mesh ExtractMesh(const TsdfVolume& volume, const MeshOptions& options) {
+  Mesh mesh = ExtractSurface(volume, options);
+  FinishMesh(options, &mesh);
+  return mesh;
+}
+
+void FinishMesh(const MeshOptions& options, Mesh* surface) {
+  options.Check();
+  RemoveSmallComponents(surface, options.min_component_triangles);
+}
+
+namespace {
+
+constexpr char kMeshMagic[4] = {'R', 'M', 'S', 'H'};
+constexpr uint32_t kMeshVersion = 1;
+
+template <class T>
+void AppendArray(std::string* out, const std::vector<T>& v) {
+  const uint64_t n = v.size();
+  out->append(reinterpret_cast<const char*>(&n), sizeof(n));
+  if (n) out->append(reinterpret_cast<const char*>(v.data()), n * sizeof(T));
+}
+
+template <class T>
+bool ReadArray(std::string_view bytes, size_t* at, std::vector<T>* v) {
+  uint64_t n = 0;
+  if (bytes.size() - *at < sizeof(n)) return false;
+  std::memcpy(&n, bytes.data() + *at, sizeof(n));
+  *at += sizeof(n);
+  if (n > (bytes.size() - *at) / sizeof(T)) return false;
+  v->resize(static_cast<size_t>(n));
+  if (n) std::memcpy(v->data(), bytes.data() + *at, static_cast<size_t>(n) * sizeof(T));
+  *at += static_cast<size_t>(n) * sizeof(T);
+  return true;
+}
+
+}  // namespace
+
+std::string EncodeMesh(const Mesh& mesh) {
+  static_assert(sizeof(Eigen::Vector3f) == 12 && sizeof(Eigen::Vector3i) == 12 &&
+                sizeof(Eigen::Matrix<uint8_t, 3, 1>) == 3);
+  std::string out(kMeshMagic, 4);
+  out.append(reinterpret_cast<const char*>(&kMeshVersion), sizeof(kMeshVersion));
+  AppendArray(&out, mesh.vertices);
+  AppendArray(&out, mesh.normals);
+  AppendArray(&out, mesh.colours);
+  AppendArray(&out, mesh.triangles);
+  const Digest d = HashBytes(out.data(), out.size());
+  out.append(reinterpret_cast<const char*>(&d.high), 8);
+  out.append(reinterpret_cast<const char*>(&d.low), 8);
+  return out;
+}
+
+bool DecodeMesh(std::string_view bytes, Mesh* mesh, std::string* error) {
+  const auto fail = [&](const char* why) {
+    if (error) *error = std::string("mesh blob: ") + why;
+    return false;
+  };
+  if (bytes.size() < 4 + 4 + 16) return fail("truncated");
+  if (std::memcmp(bytes.data(), kMeshMagic, 4) != 0) return fail("bad magic (not an RMSH blob)");
+  uint32_t version = 0;
+  std::memcpy(&version, bytes.data() + 4, 4);
+  if (version != kMeshVersion) return fail("unsupported version");
+  const size_t payload = bytes.size() - 16;
+  const Digest d = HashBytes(bytes.data(), payload);
+  uint64_t high = 0, low = 0;
+  std::memcpy(&high, bytes.data() + payload, 8);
+  std::memcpy(&low, bytes.data() + payload + 8, 8);
+  if (high != d.high || low != d.low) return fail("checksum mismatch (corrupted)");
+  const std::string_view body = bytes.substr(0, payload);
+  Mesh m;
+  size_t at = 8;
+  if (!ReadArray(body, &at, &m.vertices) || !ReadArray(body, &at, &m.normals) || !ReadArray(body, &at, &m.colours) ||
+      !ReadArray(body, &at, &m.triangles) || at != payload)
+    return fail("arrays do not match the blob's size");
+  const int nv = static_cast<int>(m.vertices.size());
+  if ((!m.normals.empty() && m.normals.size() != m.vertices.size()) ||
+      (!m.colours.empty() && m.colours.size() != m.vertices.size()))
+    return fail("per-vertex arrays differ in length");
+  for (const Eigen::Vector3i& t : m.triangles)
+    if ((t.array() < 0).any() || (t.array() >= nv).any()) return fail("triangle index out of range");
+  *mesh = std::move(m);
+  return true;
+}
+
+Mesh ExtractSurface(const TsdfVolume& volume, const MeshOptions& options) {
   options.Check();
   const mc::CaseTable table = mc::BuildCaseTable();
   const std::vector<Eigen::Vector3i> keys = volume.SortedBlockKeys();
@@ -300,7 +387,6 @@ Mesh ExtractMesh(const TsdfVolume& volume, const MeshOptions& options) {
     mesh.triangles.insert(mesh.triangles.end(), triangles[i].begin(), triangles[i].end());
   }
   RemoveUnreferencedVertices(&mesh);
-  RemoveSmallComponents(&mesh, options.min_component_triangles);
   return mesh;
 }
 

@@ -2,6 +2,9 @@
 // seamless across blocks, with shared vertices so that the mesh is watertight where observed.
 #pragma once
 
+#include <string>
+#include <string_view>
+
 #include <array>
 #include <vector>
 
@@ -29,6 +32,17 @@ struct MeshOptions {
 // counter-clockwise seen from the free side. Parallel over blocks, stitched in sorted block order:
 // the same volume gives the same mesh for any thread count.
 Mesh ExtractMesh(const TsdfVolume& volume, const MeshOptions& options);
+
+// ExtractMesh in two steps: the surface (every component; depends on min_weight only) and the
+// clean-up (RemoveSmallComponents with min_component_triangles). ExtractMesh = FinishMesh of
+// ExtractSurface. The export caches the surface, so that changing min_component_triangles does not
+// need the volume.
+Mesh ExtractSurface(const TsdfVolume& volume, const MeshOptions& options);
+void FinishMesh(const MeshOptions& options, Mesh* surface);
+
+// Versioned binary blob of a mesh ("RMSH", checksum) for the cache.
+std::string EncodeMesh(const Mesh& mesh);
+bool DecodeMesh(std::string_view bytes, Mesh* mesh, std::string* error);
 
 namespace mc {
 

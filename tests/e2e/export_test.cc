@@ -32,7 +32,7 @@ void RunWritesEveryArtefact() {
   }
   EXPECT_EQ(run["outputs"]["trajectory"], "trajectory.txt");
   const auto artefacts = StageOf(run, "export")["summary"]["artefacts"];
-  for (const char* a : {"tsdf", "mesh", "octomap", "cloud"}) EXPECT_EQ(artefacts[a]["cache"], "computed") << a;
+  for (const char* a : {"tsdf", "surface", "mesh", "octomap", "cloud"}) EXPECT_EQ(artefacts[a]["cache"], "computed") << a;
 }
 
 void AMeshOptionChangeRecomputesOnlyTheMesh() {
@@ -46,13 +46,23 @@ void AMeshOptionChangeRecomputesOnlyTheMesh() {
   }
   const auto artefacts = StageOf(run, "export")["summary"]["artefacts"];
   EXPECT_EQ(artefacts["mesh"]["cache"], "computed");
-  EXPECT_EQ(artefacts["tsdf"]["cache"], "hit");
+  // The clean-up option needs only the cached surface, not the volume.
+  EXPECT_EQ(artefacts["surface"]["cache"], "hit");
+  EXPECT_EQ(artefacts["tsdf"]["cache"], "not needed");
   EXPECT_EQ(artefacts["octomap"]["cache"], "hit");
   EXPECT_EQ(artefacts["cloud"]["cache"], "hit");
   EXPECT_EQ(StageOf(run, "export")["computed"], 1);
   const auto before = RunJson(Work(), "a");
   EXPECT_LE(artefacts["mesh"]["triangles"].get<size_t>(),
             StageOf(before, "export")["summary"]["artefacts"]["mesh"]["triangles"].get<size_t>());
+  // min_weight changes the surface: marching cubes again, from the cached volume.
+  const CommandResult w = Recon({"run", Session().string(), "--work", Work().string(), "--name", "surface", "-q",
+                                 "--set", "mesh.min_weight=2"});
+  ASSERT_EQ(w.exit_code, 0) << w.err;
+  const auto surface = StageOf(RunJson(Work(), "surface"), "export")["summary"]["artefacts"];
+  EXPECT_EQ(surface["surface"]["cache"], "computed");
+  EXPECT_EQ(surface["tsdf"]["cache"], "hit");
+  EXPECT_EQ(surface["mesh"]["cache"], "computed");
 }
 
 void TheRunsGlbPassesTheKhronosValidator() {
