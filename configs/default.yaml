@@ -206,6 +206,10 @@ optimisation:
   max_iterations: 100              # Levenberg-Marquardt iterations per solve, at most
   function_tolerance: 1e-08        # relative cost change that ends a solve
   imu_factors: false               # add preintegrated IMU edges between keyframes (sessions the registration fused with a gyro)
+  gravity_factors: auto            # roll/pitch edges from the accelerometer: auto = accelerometer-only sessions
+  gravity_sigma_deg: 3             # std dev of one window's gravity direction, deg
+  gravity_window: 0.2              # s of accelerometer samples around a keyframe
+  gravity_max_force_error: 0.5     # m/s^2: windows whose mean force is farther from 9.81 are skipped
   threads: 0                       # threads; 0: hardware concurrency
 
 # export: which maps to write, from which frames.

@@ -3,9 +3,12 @@
 #include <fmt/format.h>
 
 #include <chrono>
+#include <cmath>
 #include <map>
+#include <optional>
 
 #include "pipeline/run/cached_item.h"
+#include "stages/imu/preintegration.h"
 
 namespace recon {
 namespace {
@@ -119,6 +122,7 @@ void OptimisationStage::BuildGraph() {
       }
     }
   }
+  AddGravityEdges();
   for (const LoopRecord& loop : loops_->loops()) {
     PoseGraphEdge e;
     e.i = loop.edge.i;
@@ -128,6 +132,62 @@ void OptimisationStage::BuildGraph() {
     e.information = loop.edge.information;
     initial_.edges.push_back(e);
   }
+}
+
+void OptimisationStage::AddGravityEdges() {
+  gravity_ = {{"enabled", false}, {"edges", 0}, {"skipped", 0}};
+  const SessionInfo& session = registration_->session();
+  const bool accel_only = !session.imu.empty() && !session.imu_has_gyro;
+  const bool on = options_.gravity_factors == "on" || (options_.gravity_factors == "auto" && accel_only);
+  if (!on || session.imu.empty() || initial_.nodes.size() < 2) {
+    gravity_["reason"] = session.imu.empty() ? "no IMU" : !on ? "off for this session (gravity_factors)" : "one keyframe";
+    return;
+  }
+  gravity_["enabled"] = true;
+  constexpr double kGravity = 9.81;
+  const auto direction = [&](double t) {
+    const GravityDirection g = GravityDirectionInCamera(session.imu, t, options_.gravity_window, session.cam_from_imu,
+                                                        session.imu_has_gyro);
+    const bool plausible = g.ok && std::abs(g.magnitude - kGravity) <= options_.gravity_max_force_error;
+    return plausible ? std::optional<Eigen::Vector3d>(g.direction) : std::nullopt;
+  };
+  // Gravity in the world frame: one window is a few degrees off (the camera's own acceleration), so
+  // not one keyframe's direction but the mean of R_w_k g_k over the keyframes before the first broken
+  // step, where the odometry's rotations are vision-based and continuous. The edges then run from
+  // the first node, whose frame is the world's.
+  std::vector<std::optional<Eigen::Vector3d>> seen(initial_.nodes.size());
+  for (size_t n = 0; n < initial_.nodes.size(); ++n) seen[n] = direction(initial_.nodes[n].t);
+  size_t first_broken_node = initial_.nodes.size();
+  {
+    std::map<int, size_t> node_of;
+    for (size_t n = 0; n < initial_.nodes.size(); ++n) node_of[initial_.nodes[n].id] = n;
+    for (const PoseGraphEdge& e : initial_.edges)
+      if (e.type == "broken") first_broken_node = std::min(first_broken_node, node_of.at(e.j) - 1);
+  }
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  int used = 0;
+  for (size_t n = 0; n <= std::min(first_broken_node, initial_.nodes.size() - 1); ++n)
+    if (seen[n]) sum += initial_.nodes[n].world_from_cam.linear() * *seen[n], ++used;
+  if (used == 0) {
+    gravity_["reason"] = "no keyframe window with a plausible gravity before the first broken step";
+    return;
+  }
+  const PoseGraphNode& a = initial_.nodes[0];
+  const Eigen::Vector3d g0 = a.world_from_cam.linear().transpose() * sum.normalized();
+  int edges = 0, skipped = 0;
+  const double sigma = options_.gravity_sigma_deg * M_PI / 180;
+  for (size_t n = 1; n < initial_.nodes.size(); ++n) {
+    const PoseGraphNode& b = initial_.nodes[n];
+    if (!seen[n]) {
+      ++skipped;
+      continue;
+    }
+    initial_.edges.push_back(BuildGravityEdge(a.id, b.id, a.world_from_cam.inverse() * b.world_from_cam, g0, *seen[n], sigma));
+    ++edges;
+  }
+  gravity_["world_from"] = used;
+  gravity_["edges"] = edges;
+  gravity_["skipped"] = skipped;
 }
 
 void OptimisationStage::Run() {
@@ -181,6 +241,7 @@ void OptimisationStage::Run() {
                {"edges", initial_.edges.size()},
                {"loop_edges", loops},
                {"imu_edges", imu_edges},
+               {"gravity", gravity_},
                {"initial_cost", summary_.value("initial_cost", 0.0)},
                {"final_cost", summary_.value("final_cost", 0.0)},
                {"iterations", summary_.value("iterations", 0)},

@@ -34,10 +34,13 @@ class OptimisationStage {
 
  private:
   void BuildGraph();
+  // The roll/pitch edges of optimisation.gravity_factors (BuildGravityEdge), into initial_.
+  void AddGravityEdges();
 
   RunContext* ctx_;
   const RegistrationStage* registration_;
   const LoopClosureStage* loops_;
+  nlohmann::json gravity_;  // what AddGravityEdges did (edges, skipped, reason), for the summary
   OptimiserOptions options_;
   std::vector<StampedPose> odometry_;
   PoseGraph initial_, optimised_;

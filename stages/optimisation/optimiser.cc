@@ -31,11 +31,37 @@ void OptimiserOptions::Describe(OptionVisitor& v) {
   v.Field("function_tolerance", &function_tolerance, Range(0, 1).Doc("relative cost change that ends a solve"));
   v.Field("imu_factors", &imu_factors,
           Any().Doc("add preintegrated IMU edges between keyframes (sessions the registration fused with a gyro)"));
+  v.Field("gravity_factors", &gravity_factors,
+          OneOf({"auto", "on", "off"}).Doc("roll/pitch edges from the accelerometer: auto = accelerometer-only sessions"));
+  v.Field("gravity_sigma_deg", &gravity_sigma_deg, Range(1e-3, 90).Doc("std dev of one window's gravity direction, deg"));
+  v.Field("gravity_window", &gravity_window, Range(1e-3, 10).Doc("s of accelerometer samples around a keyframe"));
+  v.Field("gravity_max_force_error", &gravity_max_force_error,
+          Range(0, 100).Doc("m/s^2: windows whose mean force is farther from 9.81 are skipped"));
   v.Field("threads", &threads, NotInKey(Range(0, 1024).Doc("threads; 0: hardware concurrency")));
+}
+
+PoseGraphEdge BuildGravityEdge(int i, int j, const Eigen::Isometry3d& T_i_j, const Eigen::Vector3d& gravity_i,
+                               const Eigen::Vector3d& gravity_j, double sigma_rad) {
+  const Eigen::Vector3d gi = gravity_i.normalized(), gj = gravity_j.normalized();
+  // The tilt that carries R_i_j g_j onto g_i, applied in frame i.
+  const Eigen::Quaterniond tilt = Eigen::Quaterniond::FromTwoVectors(T_i_j.linear() * gj, gi);
+  PoseGraphEdge e;
+  e.i = i;
+  e.j = j;
+  e.type = "gravity";
+  e.T_i_j = T_i_j;
+  e.T_i_j.linear() = (tilt * Eigen::Quaterniond(T_i_j.linear())).normalized().toRotationMatrix();
+  e.information.setZero();
+  e.information.bottomRightCorner<3, 3>() = (Eigen::Matrix3d::Identity() - gj * gj.transpose()) / (sigma_rad * sigma_rad);
+  return e;
 }
 
 void OptimiserOptions::Check() const {
   if (loss != "none" && loss != "huber" && loss != "cauchy") throw OptionError("loss", "must be none, huber or cauchy");
+  if (gravity_factors != "auto" && gravity_factors != "on" && gravity_factors != "off")
+    throw OptionError("gravity_factors", "must be auto, on or off");
+  if (!(gravity_sigma_deg > 0)) throw OptionError("gravity_sigma_deg", "must be > 0 (degrees)");
+  if (!(gravity_window > 0)) throw OptionError("gravity_window", "must be > 0 (s)");
   if (!(loss_scale > 0 && loss_scale <= 1e9)) throw OptionError("loss_scale", "must be in (0, 1e9] (chi)");
   if (outlier_rejection != "none" && outlier_rejection != "switchable" && outlier_rejection != "prune")
     throw OptionError("outlier_rejection", "must be none, switchable or prune");

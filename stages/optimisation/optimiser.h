@@ -43,6 +43,15 @@ struct OptimiserOptions {
                                      // the only way it enters the graph (the vote adds no IMU information). Off by
                                      // default until measured with loop closures (docs/imu.md: blackout ATE 0.0145 m
                                      // off, 0.0065 m on)
+  std::string gravity_factors = "auto";  // auto (accelerometer-only sessions) | on | off: a `gravity` edge from
+                                     // the first keyframe to every keyframe whose accelerometer window gives a
+                                     // plausible gravity direction, constraining the relative roll and pitch
+                                     // (rank 2: yaw and translation free). Built by the stage (BuildGravityEdge)
+  double gravity_sigma_deg = 3;      // std dev of one window's gravity direction, degrees: a hand-held camera's
+                                     // own acceleration (~0.4 m/s^2 on a walk) tilts the mean force by ~2-3 deg
+  double gravity_window = 0.2;       // s of accelerometer samples around a keyframe (no gyro: keep it short)
+  double gravity_max_force_error = 0.5;  // m/s^2: windows whose mean force is farther than this from 9.81 are
+                                     // skipped (the camera was accelerating)
   int threads = 0;                   // 0: hardware concurrency. Accepted but unused: the solve runs on one thread
                                      // so that results are bit-identical (see OptimisePoseGraph). Not in the key
 
@@ -50,6 +59,14 @@ struct OptimiserOptions {
   // Throws OptionError(field, message) for an unknown choice or a value out of range.
   void Check() const;
 };
+
+// The `gravity` edge that makes the graph hold R_i_j g_j = g_i (gravity directions seen in nodes i and
+// j, unit, camera frames) for the current relative pose T_i_j: the measurement is T_i_j with its
+// rotation tilted by the smallest rotation that satisfies the constraint, and the information is
+// (I - g_j g_j^T) / sigma^2 on the rotation (in edge.h's right-perturbation frame, j's), zero elsewhere:
+// rotations about g_j (yaw) and translation are not observed.
+PoseGraphEdge BuildGravityEdge(int i, int j, const Eigen::Isometry3d& T_i_j, const Eigen::Vector3d& gravity_i,
+                               const Eigen::Vector3d& gravity_j, double sigma_rad);
 
 // What OptimisePoseGraph did.
 struct OptimiserSummary {

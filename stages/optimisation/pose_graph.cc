@@ -157,7 +157,7 @@ class G2oReader {
     std::string type = TakeAnnotation("type", kEdgeTag);
     if (type.empty()) type = edge.j == edge.i + 1 ? "odometry" : "loop";
     if (!IsKnownEdgeType(type))
-      Fail(fmt::format("unknown edge type '{}': expected odometry, loop, broken or imu", type));
+      Fail(fmt::format("unknown edge type '{}': expected odometry, loop, broken, imu or gravity", type));
     edge.type = type;
     graph_.edges.push_back(edge);
     edge_lines_.push_back(line_);
@@ -209,7 +209,7 @@ std::unordered_map<int, size_t> PoseGraph::IndexById() const {
 }
 
 bool IsKnownEdgeType(const std::string& type) {
-  return type == "odometry" || type == "loop" || type == "broken" || type == "imu";
+  return type == "odometry" || type == "loop" || type == "broken" || type == "imu" || type == "gravity";
 }
 
 std::string ValidatePoseGraph(const PoseGraph& graph) {

@@ -96,6 +96,8 @@ class RegistrationStage {
   bool fusing() const { return fuse_; }
   // One per frame after the first when fusing (empty otherwise): the IMU's estimate of that chain step.
   const std::vector<ImuStep>& imu_steps() const { return imu_steps_; }
+  // The session registered (its IMU samples, cam_from_imu).
+  const SessionInfo& session() const { return *session_; }
 
  private:
   std::optional<PosePrediction> Predict(size_t from, size_t to) const;

@@ -8,9 +8,13 @@
 #include <algorithm>
 #include <cstdio>
 #include <map>
+#include <optional>
+#include <cmath>
 #include <random>
 
 #include "pipeline/core/edge.h"
+#include "pipeline/core/fs.h"
+#include "pipeline/core/trajectory_io.h"
 #include "tests/e2e/e2e_support.h"
 
 namespace recon::test {
@@ -115,6 +119,83 @@ TEST(ImuFusionTest, OneSecondBlackoutBrokenWithoutFusionBridgedByTheImuWithIt) {
 }
 
 
+// Roll and pitch of a trajectory against the ground truth: the angle between gravity in each camera
+// frame as the estimate has it (world = the first camera) and as the ground truth has it, rms over
+// the poses, degrees.
+double TiltErrorRmsDeg(const std::filesystem::path& groundtruth, const std::filesystem::path& estimate) {
+  const std::vector<StampedPose> gt = ReadTumTrajectory(groundtruth), est = ReadTumTrajectory(estimate);
+  const Eigen::Vector3d down(0, 0, -1);  // the synthetic world's gravity direction
+  std::optional<Eigen::Vector3d> world_down;
+  double sum = 0;
+  size_t n = 0;
+  for (const StampedPose& e : est) {
+    const auto it = std::min_element(gt.begin(), gt.end(),
+                                     [&](const StampedPose& a, const StampedPose& b) { return std::abs(a.t - e.t) < std::abs(b.t - e.t); });
+    if (it == gt.end() || std::abs(it->t - e.t) > 0.01) continue;
+    if (!world_down) world_down = it->world_from_cam.linear().transpose() * down;
+    const Eigen::Vector3d a = e.world_from_cam.linear().transpose() * *world_down;
+    const Eigen::Vector3d b = it->world_from_cam.linear().transpose() * down;
+    const double deg = std::acos(std::clamp(a.normalized().dot(b), -1.0, 1.0)) * 180 / M_PI;
+    sum += deg * deg;
+    ++n;
+  }
+  return n ? std::sqrt(sum / static_cast<double>(n)) : 1e9;
+}
+
+// An accelerometer-only session (the TUM kind: accelerometer.txt, no gyro) with a 1 s blackout: the
+// motion model bridges the gap and tilts the trajectory; the gravity edges (optimisation.gravity_factors,
+// on by `auto` for such sessions) pull roll and pitch back. Loop closure is off so that only they act.
+TEST(ImuFusionTest, AccelerometerOnlySessionGravityEdgesBoundTheTilt) {
+  TempDir dir("recon-imu-accel-only");
+  const auto full = dir / "full";
+  ASSERT_EQ(Recon({"synth", full.string(), "--frames", "300", "--seed", "5", "--blackout", "4:1.0", "--set",
+                   "synth.width=320", "--set", "synth.height=240", "--set", "synth.fx=262.5", "--set", "synth.fy=262.5",
+                   "--set", "synth.cx=159.5", "--set", "synth.cy=119.5"})
+                .exit_code,
+            0);
+  const auto session = dir / "accel_only";
+  CopyTree(full, session);
+  std::string accel = "# timestamp ax ay az\n";
+  for (const std::string& line : Lines(ReadFileOrDie(full / "imu.csv"))) {
+    if (line[0] == '#') continue;
+    std::vector<std::string> f;
+    size_t at = 0;
+    for (size_t comma; (comma = line.find(',', at)) != std::string::npos; at = comma + 1) f.push_back(line.substr(at, comma - at));
+    f.push_back(line.substr(at));
+    ASSERT_EQ(f.size(), 7u) << line;
+    accel += f[0] + " " + f[4] + " " + f[5] + " " + f[6] + "\n";
+  }
+  WriteFileAtomic(session / "accelerometer.txt", accel);
+  std::filesystem::remove(session / "imu.csv");
+  std::string yaml = ReadFileOrDie(session / "session.yaml");
+  const size_t file = yaml.find("file: imu.csv");
+  ASSERT_NE(file, std::string::npos);
+  yaml.replace(file, 13, "file: accelerometer.txt");
+  WriteFileAtomic(session / "session.yaml", yaml);
+
+  const auto work = dir / "work";
+  const std::vector<std::string> no_loops = {"loop_closure.enabled=false"};
+  const RunOutcome off = RunSession(session, work, "off", {"loop_closure.enabled=false", "optimisation.gravity_factors=off"});
+  const RunOutcome on = RunSession(session, work, "auto", no_loops);
+  ASSERT_TRUE(off.ran) << off.err;
+  ASSERT_TRUE(on.ran) << on.err;
+  EXPECT_EQ(on.run["session"]["imu"]["gyro"], false);
+  const auto gravity = StageOf(on.run, "optimisation")["summary"]["gravity"];
+  EXPECT_EQ(gravity["enabled"], true) << gravity.dump();
+  EXPECT_GT(gravity["edges"].get<int>(), 10) << gravity.dump();
+  const double tilt_off = TiltErrorRmsDeg(session / "groundtruth.txt", work / "runs" / "off" / "trajectory.txt");
+  const double tilt_on = TiltErrorRmsDeg(session / "groundtruth.txt", work / "runs" / "auto" / "trajectory.txt");
+  std::printf("accelerometer only, 1 s blackout: tilt error rms %.2f deg without gravity edges, %.2f deg with %d; "
+              "ATE %.4f -> %.4f m\n",
+              tilt_off, tilt_on, gravity["edges"].get<int>(), off.ate, on.ate);
+  RecordProperty("tilt_off_deg", std::to_string(tilt_off));
+  RecordProperty("tilt_on_deg", std::to_string(tilt_on));
+  EXPECT_GT(tilt_off, 2.0) << "the blackout should tilt the vision-only trajectory";
+  EXPECT_LT(tilt_on, 0.5 * tilt_off);
+  EXPECT_LE(on.ate, off.ate * 1.05);
+}
+
+
 // Ten short sessions with random seeds and a random vision blackout or dropped-frame stretch (seeded
 // from a fixed master seed, so the test is reproducible): every session is run vision-only and fused.
 // Quarter-VGA images keep the 20 runs within ~3 minutes on 2 cores.
@@ -167,9 +248,10 @@ TEST(ImuFusionTest, CatastrophicFailureRateOverRandomSessions) {
 // fr3/teddy and fr3/cabinet carry no IMU at all (PROVENANCE.txt), so "fused" there is the fusion of the
 // 2D and 3D estimates: `combined` (CombineEstimates) and the vote of 2D against 3D (fusion=vote without
 // an IMU). Records the ATE of 2D, 3D and both fused variants; the better fused one must be within 2 mm
-// of the best single method. Not "no worse": measured, on teddy the fused variants trail 2D alone by
-// ~2 mm (3D on Kinect depth is over-confident, docs/registration.md); the bound guards that gap from
-// growing, it does not show that fusion wins there.
+// of the best single method. Measured: on teddy combined is the best of all (0.0176 m against 2D
+// 0.0225 and 3D 0.0199); on cabinet, where 2D fails on most pairs and only 6 pairs agree (too few to
+// calibrate the 2D covariance), combined trails 3D alone by 0.5 mm (0.0135 against 0.0130), so the
+// bound is not "no worse".
 TEST(ImuFusionTest, TumTwoDThreeDAndFused) {
   constexpr double kTolerance = 0.002;  // m
   for (const auto& session : {SharedDataDir() / "rgbd_dataset_freiburg3_teddy_200frames",

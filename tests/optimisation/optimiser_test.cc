@@ -316,8 +316,14 @@ TEST(OptimiserOptions, CheckNamesTheField) {
   EXPECT_EQ(check(o), "prune_rounds");
   o = OptimiserOptions(), o.threads = -1;
   EXPECT_EQ(check(o), "threads");
+  o = OptimiserOptions(), o.gravity_factors = "always";
+  EXPECT_EQ(check(o), "gravity_factors");
+  o = OptimiserOptions(), o.gravity_sigma_deg = 0;
+  EXPECT_EQ(check(o), "gravity_sigma_deg");
+  o = OptimiserOptions(), o.gravity_window = 0;
+  EXPECT_EQ(check(o), "gravity_window");
   const auto names = FieldNames([&](OptionVisitor& v) { o.Describe(v); });
-  EXPECT_EQ(names.size(), 10u);
+  EXPECT_EQ(names.size(), 14u);
   // threads does not change results, so it stays out of the cache key.
   OptimiserOptions a, b;
   b.threads = 7;
@@ -482,6 +488,50 @@ TEST(OptimisePoseGraph, ResultsDoNotDependOnTheThreadCount) {
     EXPECT_EQ(a.edge_weights, b.edge_weights) << mode;
     EXPECT_EQ(a.iterations, b.iterations) << mode;
   }
+}
+
+// A gravity edge fixes roll and pitch of node j relative to node i and nothing else: a node whose
+// odometry edge is tilted by 10 degrees (and weak) is turned back onto the gravity it sees, its yaw and
+// position kept.
+TEST(BuildGravityEdge, ConstrainsRollAndPitchOnly) {
+  const Eigen::Vector3d down(0, 0, -1);  // world gravity; node 0 is the world
+  Eigen::Isometry3d truth = Eigen::Isometry3d::Identity();
+  truth.linear() = (Eigen::AngleAxisd(0.8, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(0.1, Eigen::Vector3d::UnitX()))
+                       .toRotationMatrix();
+  truth.translation() = Eigen::Vector3d(0.5, -0.2, 0.1);
+  const Eigen::Vector3d g_i = down, g_j = truth.linear().transpose() * down;
+  Eigen::Isometry3d tilted = truth;
+  tilted.linear() = truth.linear() * Eigen::AngleAxisd(10 * M_PI / 180, Eigen::Vector3d::UnitY()).toRotationMatrix();
+
+  const PoseGraphEdge e = BuildGravityEdge(0, 1, tilted, g_i, g_j, 3 * M_PI / 180);
+  EXPECT_EQ(e.type, "gravity");
+  // The measurement satisfies the constraint and keeps the translation.
+  EXPECT_LT((e.T_i_j.linear() * g_j - g_i).norm(), 1e-12);
+  EXPECT_EQ(e.T_i_j.translation(), tilted.translation());
+  // Information: nothing on translation, nothing about g_j, 1/sigma^2 across it.
+  EXPECT_EQ((e.information.topLeftCorner<3, 3>().norm()), 0);
+  EXPECT_EQ((e.information.topRightCorner<3, 3>().norm()), 0);
+  EXPECT_LT((e.information.bottomRightCorner<3, 3>() * g_j).norm(), 1e-9 * 1e4);
+  const double w = 1 / std::pow(3 * M_PI / 180, 2);
+  EXPECT_NEAR((e.information.bottomRightCorner<3, 3>().trace()), 2 * w, 1e-9 * w);
+
+  PoseGraph g;
+  g.nodes.push_back({0, 0, Eigen::Isometry3d::Identity(), true});
+  g.nodes.push_back({1, 1, tilted, false});
+  Information6 weak = Information6::Identity();
+  weak.topLeftCorner<3, 3>() *= 1e4;  // position well known, rotation barely (sigma 1 rad)
+  g.edges.push_back({0, 1, "broken", tilted, weak});
+  g.edges.push_back(e);
+  ASSERT_TRUE(ValidatePoseGraph(g).empty()) << ValidatePoseGraph(g);
+  const OptimiserSummary s = OptimisePoseGraph(OptimiserOptions(), &g);
+  ASSERT_TRUE(s.ok) << s.message;
+  const Eigen::Matrix3d R = g.nodes[1].world_from_cam.linear();
+  const double tilt_deg = std::acos(std::clamp((R.transpose() * down).dot(g_j), -1.0, 1.0)) * 180 / M_PI;
+  EXPECT_LT(tilt_deg, 0.5) << "was 10 degrees";
+  // The rotation about gravity is the odometry's: the heading of the camera's x axis is unchanged.
+  const auto heading = [&](const Eigen::Matrix3d& M) { return std::atan2((M * Eigen::Vector3d::UnitX()).y(), (M * Eigen::Vector3d::UnitX()).x()); };
+  EXPECT_NEAR(heading(R), heading(tilted.linear()), 2 * M_PI / 180);
+  EXPECT_LT((g.nodes[1].world_from_cam.translation() - tilted.translation()).norm(), 1e-6);
 }
 
 }  // namespace
