@@ -19,13 +19,26 @@ Eigen::Isometry3d IsometryFromJson(const nlohmann::json& j) {
   return T;
 }
 
-nlohmann::json EdgeToJson(const Edge& e) {
-  nlohmann::json info = nlohmann::json::array();
+nlohmann::json InformationToJson(const Information6& info) {
+  nlohmann::json out = nlohmann::json::array();
   for (int r = 0; r < 6; ++r)
-    for (int c = 0; c < 6; ++c) info.push_back(e.information(r, c));
+    for (int c = 0; c < 6; ++c) out.push_back(info(r, c));
+  return out;
+}
+
+Information6 InformationFromJson(const nlohmann::json& j) {
+  if (!j.is_array() || j.size() != 36) throw std::runtime_error("information must have 36 numbers");
+  Information6 info;
+  for (int r = 0; r < 6; ++r)
+    for (int c = 0; c < 6; ++c) info(r, c) = j[static_cast<size_t>(r * 6 + c)].get<double>();
+  return info;
+}
+
+nlohmann::json EdgeToJson(const Edge& e) {
   return {{"i", e.i},           {"j", e.j},           {"t_i", e.t_i},         {"t_j", e.t_j},           {"type", e.type},       {"method", e.method},
           {"ok", e.ok},         {"reason", e.reason}, {"T_i_j", IsometryToJson(e.T_i_j)},
-          {"information", info}, {"inliers", e.inliers}, {"rmse", e.rmse},    {"diagnostics", e.diagnostics}};
+          {"information", InformationToJson(e.information)}, {"inliers", e.inliers}, {"rmse", e.rmse},
+          {"diagnostics", e.diagnostics}};
 }
 
 Edge EdgeFromJson(const nlohmann::json& j) {
@@ -40,10 +53,7 @@ Edge EdgeFromJson(const nlohmann::json& j) {
     e.ok = j.at("ok").get<bool>();
     e.reason = j.at("reason").get<std::string>();
     e.T_i_j = IsometryFromJson(j.at("T_i_j"));
-    const auto& info = j.at("information");
-    if (!info.is_array() || info.size() != 36) throw std::runtime_error("information must have 36 numbers");
-    for (int r = 0; r < 6; ++r)
-      for (int c = 0; c < 6; ++c) e.information(r, c) = info[static_cast<size_t>(r * 6 + c)].get<double>();
+    e.information = InformationFromJson(j.at("information"));
     e.inliers = j.at("inliers").get<int>();
     e.rmse = j.at("rmse").get<double>();
     e.diagnostics = j.value("diagnostics", nlohmann::json::object());

@@ -38,4 +38,8 @@ Edge EdgeFromJson(const nlohmann::json& j);
 nlohmann::json IsometryToJson(const Eigen::Isometry3d& T);
 Eigen::Isometry3d IsometryFromJson(const nlohmann::json& j);
 
+// A 6x6 information matrix as 36 row-major numbers, and back (throws std::runtime_error otherwise).
+nlohmann::json InformationToJson(const Information6& info);
+Information6 InformationFromJson(const nlohmann::json& j);
+
 }  // namespace recon

@@ -4,6 +4,7 @@
 #include <xxhash.h>
 
 #include <cstdio>
+#include <cstring>
 #include <vector>
 
 #include "pipeline/core/error.h"
@@ -36,6 +37,21 @@ bool Digest::FromHex(std::string_view hex, Digest* out) {
 Digest HashBytes(const void* data, size_t size) {
   const XXH128_hash_t h = XXH3_128bits(data, size);
   return Digest{h.high64, h.low64};
+}
+
+void AppendDigest(std::string* blob) {
+  const Digest d = HashBytes(blob->data(), blob->size());
+  blob->append(reinterpret_cast<const char*>(&d.high), sizeof(d.high));
+  blob->append(reinterpret_cast<const char*>(&d.low), sizeof(d.low));
+}
+
+bool HasValidDigest(std::string_view blob) {
+  if (blob.size() < 16) return false;
+  const size_t payload = blob.size() - 16;
+  Digest stored;
+  std::memcpy(&stored.high, blob.data() + payload, 8);
+  std::memcpy(&stored.low, blob.data() + payload + 8, 8);
+  return HashBytes(blob.data(), payload) == stored;
 }
 
 Digest HashFile(const std::filesystem::path& path) {

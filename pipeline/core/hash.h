@@ -25,6 +25,11 @@ struct Digest {
 Digest HashBytes(const void* data, size_t size);
 inline Digest HashString(std::string_view s) { return HashBytes(s.data(), s.size()); }
 
+// The trailer of recon's cache blobs: the digest of everything before it, high then low 64 bits
+// (host byte order). AppendDigest adds it; HasValidDigest checks it (false when shorter than 16 bytes).
+void AppendDigest(std::string* blob);
+bool HasValidDigest(std::string_view blob);
+
 // Digest of a file's content; throws InputError naming the file when it cannot be read.
 Digest HashFile(const std::filesystem::path& path);
 

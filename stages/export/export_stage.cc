@@ -173,7 +173,7 @@ void ExportStage::Run(const std::filesystem::path& out_dir) {
   const double fuse_seconds = std::chrono::duration<double>(section_start - start).count();
 
   if (eo.mesh) {
-    // Both keys always, so that the stage's keys and digest do not depend on what the cache held.
+    // Every key always, so that the stage's keys and digest do not depend on what the cache held.
     stats.Add(tsdf_key.digest, "tsdf");
     stats.Add(surface_key.digest, "surface");
     stats.Add(mesh_key.digest, "mesh");

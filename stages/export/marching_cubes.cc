@@ -271,7 +271,7 @@ bool ReadArray(std::string_view bytes, size_t* at, std::vector<T>* v) {
   *at += sizeof(n);
   if (n > (bytes.size() - *at) / sizeof(T)) return false;
   v->resize(static_cast<size_t>(n));
-  if (n) std::memcpy(v->data(), bytes.data() + *at, static_cast<size_t>(n) * sizeof(T));
+  if (n) std::memcpy(static_cast<void*>(v->data()), bytes.data() + *at, static_cast<size_t>(n) * sizeof(T));
   *at += static_cast<size_t>(n) * sizeof(T);
   return true;
 }
@@ -287,9 +287,7 @@ std::string EncodeMesh(const Mesh& mesh) {
   AppendArray(&out, mesh.normals);
   AppendArray(&out, mesh.colours);
   AppendArray(&out, mesh.triangles);
-  const Digest d = HashBytes(out.data(), out.size());
-  out.append(reinterpret_cast<const char*>(&d.high), 8);
-  out.append(reinterpret_cast<const char*>(&d.low), 8);
+  AppendDigest(&out);
   return out;
 }
 
@@ -303,12 +301,8 @@ bool DecodeMesh(std::string_view bytes, Mesh* mesh, std::string* error) {
   uint32_t version = 0;
   std::memcpy(&version, bytes.data() + 4, 4);
   if (version != kMeshVersion) return fail("unsupported version");
+  if (!HasValidDigest(bytes)) return fail("checksum mismatch (corrupted)");
   const size_t payload = bytes.size() - 16;
-  const Digest d = HashBytes(bytes.data(), payload);
-  uint64_t high = 0, low = 0;
-  std::memcpy(&high, bytes.data() + payload, 8);
-  std::memcpy(&low, bytes.data() + payload + 8, 8);
-  if (high != d.high || low != d.low) return fail("checksum mismatch (corrupted)");
   const std::string_view body = bytes.substr(0, payload);
   Mesh m;
   size_t at = 8;

@@ -2,10 +2,9 @@
 // seamless across blocks, with shared vertices so that the mesh is watertight where observed.
 #pragma once
 
+#include <array>
 #include <string>
 #include <string_view>
-
-#include <array>
 #include <vector>
 
 #include "pipeline/config/options.h"

@@ -376,9 +376,7 @@ std::string TsdfVolume::Serialize() const {
       for (uint16_t c : voxels[i].rgb) Put(&out, c);
     }
   }
-  const Digest digest = HashBytes(out.data(), out.size());
-  Put(&out, digest.high);
-  Put(&out, digest.low);
+  AppendDigest(&out);
   return out;
 }
 
@@ -393,10 +391,7 @@ bool TsdfVolume::Deserialize(std::string_view blob, TsdfVolume* out, std::string
   uint32_t version = 0;
   reader.Get(&version);
   if (version != kVersion) return fail("unsupported version " + std::to_string(version));
-  Digest stored;
-  std::memcpy(&stored.high, blob.data() + blob.size() - 16, 8);
-  std::memcpy(&stored.low, blob.data() + blob.size() - 8, 8);
-  if (HashBytes(blob.data(), blob.size() - 16) != stored) return fail("checksum mismatch (truncated or corrupt)");
+  if (!HasValidDigest(blob)) return fail("checksum mismatch (truncated or corrupt)");
 
   reader = Reader(blob.substr(sizeof(kMagic) + sizeof(uint32_t), blob.size() - sizeof(kMagic) - sizeof(uint32_t) - 16));
   TsdfOptions o;

@@ -54,9 +54,7 @@ std::string EncodeCloud(const CloudFeatures& cloud) {
   for (float i : cloud.intensity) Put(&out, i);
   for (const auto& p : cloud.colour_gradient) out.append(reinterpret_cast<const char*>(p.data()), 3 * sizeof(float));
   for (const auto& h : cloud.fpfh) out.append(reinterpret_cast<const char*>(h.data()), kFpfhSize * sizeof(float));
-  const Digest digest = HashBytes(out.data(), out.size());
-  Put(&out, digest.high);
-  Put(&out, digest.low);
+  AppendDigest(&out);
   return out;
 }
 
@@ -77,10 +75,7 @@ bool DecodeCloud(std::string_view bytes, CloudFeatures* cloud, std::string* erro
   const size_t body = bytes.size() - kHeaderSize - kDigestSize;
   if (count > body / per_point || count * per_point != body)
     return fail("size " + std::to_string(bytes.size()) + " does not match its point count " + std::to_string(count));
-  const size_t payload = bytes.size() - kDigestSize;
-  const Digest digest = HashBytes(bytes.data(), payload);
-  if (Get<uint64_t>(bytes.data() + payload) != digest.high || Get<uint64_t>(bytes.data() + payload + 8) != digest.low)
-    return fail("checksum mismatch (corrupted)");
+  if (!HasValidDigest(bytes)) return fail("checksum mismatch (corrupted)");
 
   CloudFeatures c;
   c.voxel_size = Get<double>(bytes.data() + 16);

@@ -151,16 +151,8 @@ std::vector<Eigen::Vector3f> EstimateNormals(const VoxelCloud& cloud, const Neig
 
 std::vector<int> UsablePoints(const std::vector<Eigen::Vector3f>& normals, const std::vector<FpfhDescriptor>& fpfh) {
   std::vector<int> usable;
-  for (size_t i = 0; i < normals.size(); ++i) {
-    if (!normals[i].allFinite()) continue;
-    float sum = 0;
-    bool finite = true;
-    for (float h : fpfh[i]) {
-      finite = finite && std::isfinite(h);
-      sum += h;
-    }
-    if (finite && sum > 0) usable.push_back(static_cast<int>(i));
-  }
+  for (size_t i = 0; i < normals.size(); ++i)
+    if (normals[i].allFinite() && IsUsableFpfh(fpfh[i])) usable.push_back(static_cast<int>(i));
   return usable;
 }
 
@@ -260,6 +252,16 @@ CloudFeatures ComputeCloudFeatures(const cv::Mat& bgr, const cv::Mat& depth_m, c
     if (with_fpfh) out.fpfh.push_back(fpfh[i]);
   }
   return out;
+}
+
+bool IsUsableFpfh(const FpfhDescriptor& h) {
+  float sum = 0;
+  bool finite = true;
+  for (float v : h) {
+    finite = finite && std::isfinite(v);
+    sum += v;
+  }
+  return finite && sum > 0;
 }
 
 void EnsureFpfh(CloudFeatures* cloud) {

@@ -62,6 +62,9 @@ struct CloudFeatures {
 CloudFeatures ComputeCloudFeatures(const cv::Mat& bgr, const cv::Mat& depth_m, const Intrinsics& K,
                                    const CloudOptions& options);
 
+// Whether a histogram is usable for matching: finite, and not all zero (a point without neighbours).
+bool IsUsableFpfh(const FpfhDescriptor& h);
+
 // Computes the FPFH of a cloud built without them, over its own points at cloud->fpfh_radius (the
 // same definition; its neighbourhoods lack only the voxels the cloud dropped for having no normal).
 // Points with an all-zero histogram (no neighbour) stay, and global registration skips them. No-op

@@ -158,12 +158,9 @@ void OptimisationStage::AddGravityEdges() {
   std::vector<std::optional<Eigen::Vector3d>> seen(initial_.nodes.size());
   for (size_t n = 0; n < initial_.nodes.size(); ++n) seen[n] = direction(initial_.nodes[n].t);
   size_t first_broken_node = initial_.nodes.size();
-  {
-    std::map<int, size_t> node_of;
-    for (size_t n = 0; n < initial_.nodes.size(); ++n) node_of[initial_.nodes[n].id] = n;
-    for (const PoseGraphEdge& e : initial_.edges)
-      if (e.type == "broken") first_broken_node = std::min(first_broken_node, node_of.at(e.j) - 1);
-  }
+  const auto node_of = initial_.IndexById();
+  for (const PoseGraphEdge& e : initial_.edges)
+    if (e.type == "broken") first_broken_node = std::min(first_broken_node, node_of.at(e.i));
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
   int used = 0;
   for (size_t n = 0; n <= std::min(first_broken_node, initial_.nodes.size() - 1); ++n)

@@ -83,11 +83,8 @@ DescriptorRows UsableDescriptors(const CloudFeatures& c) {
   DescriptorRows rows;
   if (c.fpfh.size() != c.points.size()) return rows;
   for (size_t k = 0; k < c.size(); ++k) {
-    const auto finite = [](float x) { return std::isfinite(x); };
-    if (!c.points[k].allFinite() || !std::all_of(c.fpfh[k].begin(), c.fpfh[k].end(), finite)) continue;
-    float sum = 0;
-    for (float h : c.fpfh[k]) sum += h;
-    if (!(sum > 0)) continue;  // no neighbour: an empty histogram (on-demand FPFH keep such points)
+    // On-demand FPFH keep points without neighbours: their histograms are empty and skipped here.
+    if (!c.points[k].allFinite() || !IsUsableFpfh(c.fpfh[k])) continue;
     rows.point.push_back(static_cast<int>(k));
     rows.values.insert(rows.values.end(), c.fpfh[k].begin(), c.fpfh[k].end());
   }
@@ -493,18 +490,13 @@ GlobalResult AlignGlobal(const CloudFeatures& target, const CloudFeatures& sourc
   GlobalResult r;
   // Clouds built with cloud.fpfh "on_demand" get their FPFH here, on copies.
   std::optional<CloudFeatures> target_copy, source_copy;
-  const CloudFeatures* t = &target;
-  const CloudFeatures* s = &source;
-  if (!target.has_fpfh() && target.fpfh_radius > 0) {
-    target_copy = target;
-    EnsureFpfh(&*target_copy);
-    t = &*target_copy;
-  }
-  if (!source.has_fpfh() && source.fpfh_radius > 0) {
-    source_copy = source;
-    EnsureFpfh(&*source_copy);
-    s = &*source_copy;
-  }
+  const auto with_fpfh = [](const CloudFeatures& c, std::optional<CloudFeatures>* copy) -> const CloudFeatures* {
+    if (c.has_fpfh() || !(c.fpfh_radius > 0)) return &c;
+    EnsureFpfh(&copy->emplace(c));
+    return &**copy;
+  };
+  const CloudFeatures* t = with_fpfh(target, &target_copy);
+  const CloudFeatures* s = with_fpfh(source, &source_copy);
   for (const std::string& why : {Unusable(*t, "target"), Unusable(*s, "source")})
     if (!why.empty()) return Failed(r, why);
   return AlignMatches(*t, *s, MatchFpfh(*t, *s, options), options, seed);

@@ -5,21 +5,6 @@
 namespace recon {
 namespace {
 
-Information6 InformationFromJson(const nlohmann::json& j) {
-  Information6 info = Information6::Zero();
-  if (!j.is_array() || j.size() != 36) return info;
-  for (int r = 0; r < 6; ++r)
-    for (int c = 0; c < 6; ++c) info(r, c) = j[static_cast<size_t>(r * 6 + c)].get<double>();
-  return info;
-}
-
-nlohmann::json InformationToJson(const Information6& info) {
-  nlohmann::json out = nlohmann::json::array();
-  for (int r = 0; r < 6; ++r)
-    for (int c = 0; c < 6; ++c) out.push_back(info(r, c));
-  return out;
-}
-
 // An estimate from an EdgeSummary (register_3d.h) or an edge's own fields.
 std::optional<Estimate> FromSummary(const nlohmann::json& s, const char* source, const char* quality_key) {
   if (!s.is_object() || !s.value("ok", false) || !s.contains("information")) return std::nullopt;

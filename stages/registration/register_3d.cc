@@ -21,11 +21,14 @@ constexpr size_t kMinCloudPoints = 10;
 }  // namespace
 
 nlohmann::json EdgeSummary(const Edge& e) {
-  nlohmann::json info = nlohmann::json::array();
-  for (int r = 0; r < 6; ++r)
-    for (int c = 0; c < 6; ++c) info.push_back(e.information(r, c));
-  return {{"ok", e.ok},         {"reason", e.reason}, {"method", e.method},          {"T_i_j", IsometryToJson(e.T_i_j)},
-          {"information", info}, {"inliers", e.inliers}, {"rmse", e.rmse}, {"diagnostics", e.diagnostics}};
+  return {{"ok", e.ok},
+          {"reason", e.reason},
+          {"method", e.method},
+          {"T_i_j", IsometryToJson(e.T_i_j)},
+          {"information", InformationToJson(e.information)},
+          {"inliers", e.inliers},
+          {"rmse", e.rmse},
+          {"diagnostics", e.diagnostics}};
 }
 
 Register3DResult Register3D(const CloudFeatures& ci, const CloudFeatures& cj, const std::optional<PosePrediction>& init,
@@ -104,13 +107,6 @@ Information6 CovarianceOf(const Information6& info) {
   return eig.eigenvectors() * inv.asDiagonal() * eig.eigenvectors().transpose();
 }
 
-Information6 InformationOfJson(const nlohmann::json& j) {
-  Information6 info = Information6::Zero();
-  for (int r = 0; r < 6; ++r)
-    for (int c = 0; c < 6; ++c) info(r, c) = j.at(static_cast<size_t>(r * 6 + c)).get<double>();
-  return info;
-}
-
 constexpr char kAgreePath[] = "2d and 3d agree";
 
 }  // namespace
@@ -124,16 +120,17 @@ std::optional<AgreeingPair> AgreeingPairOf(const Edge& combined) {
   AgreeingPair p;
   p.T2d = IsometryFromJson(a.at("T_i_j"));
   p.T3d = IsometryFromJson(b.at("T_i_j"));
-  p.info2d = InformationOfJson(a.at("information"));
-  p.info3d = InformationOfJson(b.at("information"));
+  p.info2d = InformationFromJson(a.at("information"));
+  p.info3d = InformationFromJson(b.at("information"));
   return p;
 }
 
 Calibration2d Calibrate2dVariance(const std::vector<AgreeingPair>& pairs, double factor_3d, size_t min_pairs) {
   Calibration2d out;
   out.pairs = pairs.size();
-  if (pairs.size() < std::max<size_t>({min_pairs, 7, 1})) {
-    out.reason = fmt::format("{} agreeing pairs, fewer than the {} needed", pairs.size(), std::max<size_t>(min_pairs, 7));
+  const size_t needed = std::max<size_t>(min_pairs, 7);  // the bias test needs a sample covariance
+  if (pairs.size() < needed) {
+    out.reason = fmt::format("{} agreeing pairs, fewer than the {} needed", pairs.size(), needed);
     return out;
   }
   struct Prepared {
