@@ -2,12 +2,13 @@
 
 #include <fmt/format.h>
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 #include <tbb/parallel_invoke.h>
 
 #include <algorithm>
 #include <chrono>
 #include <memory>
-#include <unordered_map>
 
 #include "pipeline/core/fs.h"
 #include "pipeline/run/progress.h"
@@ -56,31 +57,60 @@ std::string PoseText(const Eigen::Isometry3d& T) {
   return out;
 }
 
-// The colour image's pixels back-projected at `stride`, moved into the world and averaged per voxel.
-void AddFramePoints(const cv::Mat& depth, const cv::Mat& bgr, const Intrinsics& K, const Eigen::Isometry3d& T,
-                    int stride, double voxel, double max_depth,
-                    std::unordered_map<uint64_t, std::pair<Eigen::Vector3d, Eigen::Vector4d>>* cells,
-                    std::vector<uint64_t>* order) {
+}  // namespace
+
+// The colour image's pixels back-projected at `stride`, moved into the world and summed per voxel.
+// The back-projection runs in parallel over rows; the sums are then added in pixel order, so that
+// the result does not depend on the thread count.
+void ExportStage::AddFramePoints(const cv::Mat& depth, const cv::Mat& bgr, const Intrinsics& K,
+                                 const Eigen::Isometry3d& T, int stride, double voxel, double max_depth,
+                                 CloudCells* cloud) {
   const double inv = 1.0 / voxel;
-  for (int v = 0; v < depth.rows; v += stride)
-    for (int u = 0; u < depth.cols; u += stride) {
-      const float z = depth.at<float>(v, u);
-      if (!(z > 0) || z > max_depth) continue;
-      const Eigen::Vector3d p = T * K.Backproject(u, v, z);
-      const int64_t x = static_cast<int64_t>(std::floor(p.x() * inv)) + (1 << 20);
-      const int64_t y = static_cast<int64_t>(std::floor(p.y() * inv)) + (1 << 20);
-      const int64_t w = static_cast<int64_t>(std::floor(p.z() * inv)) + (1 << 20);
-      if (x < 0 || y < 0 || w < 0 || x >= (1 << 21) || y >= (1 << 21) || w >= (1 << 21)) continue;
-      const uint64_t key = (static_cast<uint64_t>(x) << 42) | (static_cast<uint64_t>(y) << 21) | static_cast<uint64_t>(w);
-      const cv::Vec3b c = bgr.at<cv::Vec3b>(v, u);
-      auto [it, inserted] = cells->try_emplace(key, Eigen::Vector3d::Zero(), Eigen::Vector4d::Zero());
-      if (inserted) order->push_back(key);
-      it->second.first += p;
-      it->second.second += Eigen::Vector4d(c[2], c[1], c[0], 1.0);
+  const int rows = (depth.rows + stride - 1) / stride, cols = (depth.cols + stride - 1) / stride;
+  cloud->samples.resize(static_cast<size_t>(rows) * cols);
+  cloud->sample_colours.resize(cloud->samples.size());
+  std::vector<int> count(rows, 0);
+  tbb::parallel_for(tbb::blocked_range<int>(0, rows, 8), [&](const tbb::blocked_range<int>& range) {
+    for (int r = range.begin(); r != range.end(); ++r) {
+      const int v = r * stride;
+      const size_t first = static_cast<size_t>(r) * cols;
+      int n = 0;
+      for (int u = 0; u < depth.cols; u += stride) {
+        const float z = depth.at<float>(v, u);
+        if (!(z > 0) || z > max_depth) continue;
+        const Eigen::Vector3d p = T * K.Backproject(u, v, z);
+        const int64_t x = static_cast<int64_t>(std::floor(p.x() * inv)) + (1 << 20);
+        const int64_t y = static_cast<int64_t>(std::floor(p.y() * inv)) + (1 << 20);
+        const int64_t w = static_cast<int64_t>(std::floor(p.z() * inv)) + (1 << 20);
+        if (x < 0 || y < 0 || w < 0 || x >= (1 << 21) || y >= (1 << 21) || w >= (1 << 21)) continue;
+        const uint64_t key = (static_cast<uint64_t>(x) << 42) | (static_cast<uint64_t>(y) << 21) | static_cast<uint64_t>(w);
+        cloud->samples[first + n] = {key, p};
+        cloud->sample_colours[first + n] = bgr.at<cv::Vec3b>(v, u);
+        ++n;
+      }
+      count[r] = n;
+    }
+  });
+  // Neighbouring pixels mostly fall into the same voxel: the last one found is tried first.
+  uint64_t last_key = kNoCell;
+  size_t cell = 0;
+  for (int r = 0; r < rows; ++r)
+    for (size_t i = static_cast<size_t>(r) * cols, end = i + count[r]; i < end; ++i) {
+      const auto& [key, p] = cloud->samples[i];
+      if (key != last_key) {
+        const int next = static_cast<int>(cloud->xyz_sum.size());
+        cell = static_cast<size_t>(cloud->index.FindOrInsert(key, next));
+        if (static_cast<int>(cell) == next) {
+          cloud->xyz_sum.push_back(Eigen::Vector3d::Zero());
+          cloud->rgbn_sum.push_back(Eigen::Vector4d::Zero());
+        }
+        last_key = key;
+      }
+      const cv::Vec3b c = cloud->sample_colours[i];
+      cloud->xyz_sum[cell] += p;
+      cloud->rgbn_sum[cell] += Eigen::Vector4d(c[2], c[1], c[0], 1.0);
     }
 }
-
-}  // namespace
 
 void ExportOptions::Describe(OptionVisitor& v) {
   v.Field("mesh", &mesh, Any().Doc("write mesh.glb and mesh.ply (TSDF fusion + marching cubes)"));
@@ -295,8 +325,11 @@ void ExportStage::Run(const std::filesystem::path& out_dir) {
           }
           std::vector<Eigen::Vector3f> xyz;
           std::vector<Eigen::Matrix<uint8_t, 3, 1>> colours;
-          for (uint64_t k : cloud->order) {
-            const auto& [sum, rgbn] = cloud->cells.at(k);
+          xyz.reserve(cloud->xyz_sum.size());
+          colours.reserve(cloud->xyz_sum.size());
+          for (size_t k = 0; k < cloud->xyz_sum.size(); ++k) {
+            const Eigen::Vector3d& sum = cloud->xyz_sum[k];
+            const Eigen::Vector4d& rgbn = cloud->rgbn_sum[k];
             xyz.push_back((sum / rgbn.w()).cast<float>());
             const Eigen::Vector3d c = rgbn.head<3>() / rgbn.w();
             colours.push_back(c.array().round().cast<uint8_t>());
@@ -322,7 +355,7 @@ void ExportStage::FuseFrames(const Intrinsics& K, TsdfVolume* volume, OctoMapBui
                                  std::pair{cloud != nullptr, "cloud"}})
     if (on) what += (what.empty() ? "" : "+") + std::string(name);
   Progress progress(&ctx_->log(), "export " + what, frames_.size());
-  // Frames go through in chunks, three tasks side by side: the OctoMap (single-threaded) over the
+  // Frames go through in chunks, four tasks side by side: the OctoMap (single-threaded) over the
   // chunk's frames, the TSDF (parallel inside) and the cloud over the same frames, and the loading of
   // the next chunk. Each builder still sees the frames in order, so the result is deterministic; one
   // join per chunk instead of per frame keeps both cores busy (per frame, the OctoMap's ray casting
@@ -347,7 +380,7 @@ void ExportStage::FuseFrames(const Intrinsics& K, TsdfVolume* volume, OctoMapBui
   std::vector<Loaded> current, next;
   load(0, &current);
   for (size_t begin = 0; begin < frames_.size(); begin += kChunk) {
-    std::vector<double> octomap_seconds(current.size(), 0.0);
+    std::vector<double> octomap_seconds(current.size(), 0.0), cloud_seconds(current.size(), 0.0);
     tbb::parallel_invoke(
         [&] {
           if (!octomap) return;
@@ -358,20 +391,26 @@ void ExportStage::FuseFrames(const Intrinsics& K, TsdfVolume* volume, OctoMapBui
           }
         },
         [&] {
+          if (!volume) return;
           for (size_t k = 0; k < current.size(); ++k) {
             const auto t0 = Clock::now();
-            const Frame& f = frames_[begin + k];
-            if (volume) volume->Integrate(current[k].depth, current[k].colour, K, f.world_from_cam);
-            if (cloud)
-              AddFramePoints(current[k].depth, current[k].colour, K, f.world_from_cam,
-                             config_.export_options.cloud_pixel_stride, config_.export_options.cloud_voxel,
-                             config_.tsdf.max_depth, &cloud->cells, &cloud->order);
+            volume->Integrate(current[k].depth, current[k].colour, K, frames_[begin + k].world_from_cam);
             current[k].seconds += SecondsSince(t0);
+          }
+        },
+        [&] {
+          if (!cloud) return;
+          for (size_t k = 0; k < current.size(); ++k) {
+            const auto t0 = Clock::now();
+            AddFramePoints(current[k].depth, current[k].colour, K, frames_[begin + k].world_from_cam,
+                           config_.export_options.cloud_pixel_stride, config_.export_options.cloud_voxel,
+                           config_.tsdf.max_depth, cloud);
+            cloud_seconds[k] = SecondsSince(t0);
           }
         },
         [&] { load(begin + kChunk, &next); });
     for (size_t k = 0; k < current.size(); ++k) {
-      ctx_->AddFrameSeconds(kName, frames_[begin + k].index, current[k].seconds + octomap_seconds[k]);
+      ctx_->AddFrameSeconds(kName, frames_[begin + k].index, current[k].seconds + octomap_seconds[k] + cloud_seconds[k]);
       progress.Tick();
     }
     std::swap(current, next);

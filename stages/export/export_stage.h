@@ -8,10 +8,10 @@
 
 #include <map>
 #include <string>
-#include <unordered_map>
 #include <vector>
 
 #include "pipeline/config/options.h"
+#include "pipeline/core/cell_table.h"
 #include "pipeline/core/camera.h"
 #include "pipeline/run/context.h"
 #include "stages/decode/decode_stage.h"
@@ -68,11 +68,16 @@ class ExportStage {
     Eigen::Isometry3d world_from_cam;
   };
   std::string FramesText() const;  // the fused frames' keys and poses, for cache keys
-  // cloud.ply's points, averaged per voxel, in first-seen order (deterministic, unlike the map's).
+  // cloud.ply's points, averaged per voxel, in first-seen order (deterministic).
   struct CloudCells {
-    std::unordered_map<uint64_t, std::pair<Eigen::Vector3d, Eigen::Vector4d>> cells;  // sum xyz, sum rgb + count
-    std::vector<uint64_t> order;
+    CellTable index;                        // packed voxel -> position in the sums
+    std::vector<Eigen::Vector3d> xyz_sum;   // per voxel, first-seen order
+    std::vector<Eigen::Vector4d> rgbn_sum;  // sum of r, g, b and the point count
+    std::vector<std::pair<uint64_t, Eigen::Vector3d>> samples;  // one frame's keyed points (reused)
+    std::vector<cv::Vec3b> sample_colours;
   };
+  static void AddFramePoints(const cv::Mat& depth, const cv::Mat& bgr, const Intrinsics& K, const Eigen::Isometry3d& T,
+                             int stride, double voxel, double max_depth, CloudCells* cloud);
   // Feeds every frame, loaded once, to each non-null builder.
   void FuseFrames(const Intrinsics& K, TsdfVolume* volume, OctoMapBuilder* octomap, CloudCells* cloud) const;
 
