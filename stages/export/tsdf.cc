@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <array>
+#include <climits>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -230,10 +231,26 @@ TsdfVoxel* TsdfVolume::Allocate(Key key) {
   return voxels_[it->second].get();
 }
 
-std::vector<TsdfVolume::Key> TsdfVolume::TouchedBlocks(const cv::Mat& depth_m, const Intrinsics& K,
+const std::vector<TsdfVolume::PixelRay>& TsdfVolume::PixelRays(const Intrinsics& K, int cols, int rows) {
+  const int stride = options_.pixel_stride;
+  const std::array<double, 6> of{K.fx, K.fy, K.cx, K.cy, static_cast<double>(cols), static_cast<double>(rows)};
+  if (of == rays_of_ && !rays_.empty()) return rays_;
+  rays_of_ = of;
+  rays_.clear();
+  for (int v = 0; v < rows; v += stride)
+    for (int u = 0; u < cols; u += stride) {
+      const Eigen::Vector3d ray((u - K.cx) / K.fx, (v - K.cy) / K.fy, 1.0);
+      const double length = ray.norm();
+      rays_.push_back({ray / length, length});
+    }
+  return rays_;
+}
+
+std::vector<TsdfVolume::Key> TsdfVolume::TouchedBlocks(const cv::Mat& depth_m, const std::vector<PixelRay>& rays,
                                                        const Eigen::Isometry3d& world_from_cam) const {
   const int stride = options_.pixel_stride;
   const int sampled_rows = (depth_m.rows + stride - 1) / stride;
+  const int sampled_cols = (depth_m.cols + stride - 1) / stride;
   const int tasks = (sampled_rows + kAllocRows - 1) / kAllocRows;
   const double trunc = options_.TruncationM(), inv_side = 1.0 / options_.BlockSideM();
   const Eigen::Matrix3d R = world_from_cam.linear();
@@ -243,21 +260,63 @@ std::vector<TsdfVolume::Key> TsdfVolume::TouchedBlocks(const cv::Mat& depth_m, c
     for (int task = range.begin(); task != range.end(); ++task) {
       RecentKeys recent;
       std::vector<Key>& out = per_task[task];
+      const auto emit = [&](const Eigen::Vector3i& b) {
+        Key key;
+        if (Pack(b, &key) && recent.Insert(key)) out.push_back(key);
+      };
       const int row_end = std::min(sampled_rows, (task + 1) * kAllocRows);
       for (int row = task * kAllocRows; row < row_end; ++row) {
-        const int v = row * stride;
-        const float* depth = depth_m.ptr<float>(v);
-        for (int u = 0; u < depth_m.cols; u += stride) {
+        const float* depth = depth_m.ptr<float>(row * stride);
+        const PixelRay* ray = rays.data() + static_cast<size_t>(row) * sampled_cols;
+        // The cells of the previous pixel's band, when it crossed at most two faces.
+        Eigen::Vector3i last_a(INT_MIN, 0, 0), last_b(INT_MIN, 0, 0), last_middle(INT_MIN, 0, 0);
+        for (int u = 0; u < depth_m.cols; u += stride, ++ray) {
           const double d = depth[u];
           if (!(d >= options_.min_depth && d <= options_.max_depth)) continue;
-          const Eigen::Vector3d ray((u - K.cx) / K.fx, (v - K.cy) / K.fy, 1.0);
-          const double length = ray.norm();
-          const Eigen::Vector3d dir = R * (ray / length) * inv_side;
-          const double r = d * length;  // distance to the measured point along the ray, m
-          TraverseSegment(centre + dir * (r - trunc), centre + dir * (r + trunc), [&](const Eigen::Vector3i& b) {
-            Key key;
-            if (Pack(b, &key) && recent.Insert(key)) out.push_back(key);
-          });
+          const Eigen::Vector3d dir = R * ray->unit * inv_side;
+          const double r = d * ray->length;  // distance to the measured point along the ray, m
+          const Eigen::Vector3d a = centre + dir * (r - trunc), b = centre + dir * (r + trunc);
+          const Eigen::Vector3i cell_a(static_cast<int>(std::floor(a.x())), static_cast<int>(std::floor(a.y())),
+                                       static_cast<int>(std::floor(a.z())));
+          const Eigen::Vector3i cell_b(static_cast<int>(std::floor(b.x())), static_cast<int>(std::floor(b.y())),
+                                       static_cast<int>(std::floor(b.z())));
+          // A band within one cell, or crossing one face, touches exactly its two end cells. Across
+          // two faces the middle cell is the one the face crossed first opens: the traversal's own
+          // comparison of its first crossing parameters (below), without the rest of its set-up.
+          // Only bands crossing three or more faces (rare: the band is one block side long) are
+          // traversed. Neighbouring pixels mostly touch the same cells: those are not emitted again.
+          const Eigen::Vector3i delta = cell_b - cell_a;
+          const int faces = delta.cwiseAbs().sum();
+          if (faces <= 1) {
+            if (cell_a == last_a && cell_b == last_b) continue;
+            last_a = cell_a, last_b = cell_b;
+            emit(cell_a);
+            if (faces == 1) emit(cell_b);
+            continue;
+          }
+          if (faces == 2) {
+            int i = -1, j = -1;  // the axes crossed, i < j (j < 0: one axis crossed twice)
+            for (int axis = 0; axis < 3; ++axis)
+              if (delta[axis] != 0) (i < 0 ? i : j) = axis;
+            Eigen::Vector3i middle = cell_a;
+            if (j < 0) {
+              middle[i] += delta[i] / 2;
+            } else {
+              const auto t = [&](int axis) {  // as TraverseSegment's t_max
+                const double d = b[axis] - a[axis];
+                return (delta[axis] > 0 ? cell_a[axis] + 1 - a[axis] : cell_a[axis] - a[axis]) / d;
+              };
+              const int first = t(j) < t(i) ? j : i;
+              middle[first] += delta[first];
+            }
+            if (cell_a == last_a && cell_b == last_b && middle == last_middle) continue;
+            last_a = cell_a, last_b = cell_b, last_middle = middle;
+            emit(cell_a);
+            emit(middle);
+            emit(cell_b);
+            continue;
+          }
+          TraverseSegment(a, b, emit);
         }
       }
     }
@@ -276,7 +335,7 @@ void TsdfVolume::Integrate(const cv::Mat& depth_m, const cv::Mat& bgr, const Int
   if (!bgr.empty() && (bgr.type() != CV_8UC3 || bgr.size() != depth_m.size()))
     throw std::invalid_argument("TsdfVolume::Integrate: colour must be CV_8UC3 BGR of the depth's size, or empty");
   // Allocation in sorted key order, so that the block layout is the same for any thread count.
-  const std::vector<Key> touched = TouchedBlocks(depth_m, K, world_from_cam);
+  const std::vector<Key> touched = TouchedBlocks(depth_m, PixelRays(K, depth_m.cols, depth_m.rows), world_from_cam);
   std::vector<TsdfVoxel*> arrays(touched.size());
   for (size_t i = 0; i < touched.size(); ++i) arrays[i] = Allocate(touched[i]);
 

@@ -7,6 +7,7 @@
 #include <Eigen/Geometry>
 #include <opencv2/core.hpp>
 
+#include <array>
 #include <cstddef>
 #include <cstdint>
 #include <memory>
@@ -101,8 +102,15 @@ class TsdfVolume {
   static Eigen::Vector3i Unpack(Key key);
   // Sorted, unique keys of the blocks the truncation band of the frame touches (Amanatides & Woo 1987
   // traversal of each band segment).
-  std::vector<Key> TouchedBlocks(const cv::Mat& depth_m, const Intrinsics& K,
+  struct PixelRay {
+    Eigen::Vector3d unit;  // unit direction of the sampled pixel's ray, camera frame
+    double length;         // length of the ray per unit depth
+  };
+  std::vector<Key> TouchedBlocks(const cv::Mat& depth_m, const std::vector<PixelRay>& rays,
                                  const Eigen::Isometry3d& world_from_cam) const;
+  // The rays of the pixels TouchedBlocks samples (every pixel_stride-th in u and v, row by row),
+  // computed once for the intrinsics and image size.
+  const std::vector<PixelRay>& PixelRays(const Intrinsics& K, int cols, int rows);
   TsdfVoxel* Allocate(Key key);
   TsdfVoxel* Find(Key key) const;
 
@@ -111,6 +119,8 @@ class TsdfVolume {
   std::unordered_map<Key, uint32_t> index_;       // key -> position in keys_ / voxels_
   std::vector<Key> keys_;                         // in allocation order
   std::vector<std::unique_ptr<TsdfVoxel[]>> voxels_;  // one array of voxels_per_block_ per block
+  std::vector<PixelRay> rays_;        // PixelRays' table
+  std::array<double, 6> rays_of_{};   // ... for fx, fy, cx, cy, cols, rows
 };
 
 }  // namespace recon
