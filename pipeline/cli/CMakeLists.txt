@@ -5,3 +5,5 @@ target_link_libraries(recon PRIVATE recon_report)
 target_sources(recon PRIVATE cmd_compare.cc cmd_batch.cc)
 target_link_libraries(recon PRIVATE recon_compare)
 set_target_properties(recon PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+# cloud.backend 'pcl' loads librecon_pcl.so from beside the binary (stages/features/cloud_pcl_backend.h).
+add_dependencies(recon recon_pcl)

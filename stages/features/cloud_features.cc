@@ -12,6 +12,7 @@
 #include <stdexcept>
 
 #include "stages/features/cloud_grid.h"
+#include "stages/features/cloud_pcl_backend.h"
 #include "stages/features/cloud_steps.h"
 
 namespace recon {
@@ -224,19 +225,20 @@ CloudFeatures ComputeCloudFeatures(const cv::Mat& bgr, const cv::Mat& depth_m, c
     throw std::invalid_argument("ComputeCloudFeatures: colour must be 8-bit BGR of the depth's size");
 
   const bool pcl = options.backend == "pcl";
+  const cloud::PclBackend* backend = pcl ? &cloud::LoadPclBackend() : nullptr;
   const cloud::VoxelCloud voxels =
-      pcl ? cloud::DownsamplePcl(bgr, depth_m, K, options) : cloud::Downsample(bgr, depth_m, K, options);
+      pcl ? backend->downsample(bgr, depth_m, K, options) : cloud::Downsample(bgr, depth_m, K, options);
   // The PCL backend is the reference: it always computes them.
   const bool with_fpfh = pcl || options.fpfh == "always";
   out.fpfh_radius = options.fpfh_radius;
   const cloud::Neighbours nb =
       cloud::FindNeighbours(voxels, options.normal_radius, with_fpfh ? options.fpfh_radius : options.normal_radius);
-  const std::vector<Eigen::Vector3f> normals = pcl ? cloud::EstimateNormalsPcl(voxels, options.normal_radius)
+  const std::vector<Eigen::Vector3f> normals = pcl ? backend->normals(voxels, options.normal_radius)
                                                    : cloud::EstimateNormals(voxels, nb, options.normal_radius);
   std::vector<FpfhDescriptor> fpfh;
   std::vector<int> usable;
   if (with_fpfh) {
-    fpfh = pcl ? cloud::ComputeFpfhPcl(voxels, normals, options.fpfh_radius)
+    fpfh = pcl ? backend->fpfh(voxels, normals, options.fpfh_radius)
                : cloud::ComputeFpfh(voxels, normals, nb, options.fpfh_radius);
     usable = cloud::UsablePoints(normals, fpfh);
   } else {

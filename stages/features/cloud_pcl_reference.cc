@@ -1,5 +1,6 @@
 // The PCL classes that the cloud steps reproduce, used as their reference by the tests and the
-// benchmark (cloud_steps.h). The only translation unit of the pipeline's features that includes PCL.
+// benchmark (cloud_steps.h), and as cloud.backend 'pcl'. The only translation unit of the pipeline
+// that includes PCL, built as its own shared library, librecon_pcl.so (cloud_pcl_backend.h).
 #include <pcl/features/fpfh.h>
 #include <pcl/features/normal_3d.h>
 #include <pcl/filters/voxel_grid.h>
@@ -9,6 +10,7 @@
 #include <algorithm>
 #include <limits>
 
+#include "stages/features/cloud_pcl_backend.h"
 #include "stages/features/cloud_steps.h"
 
 namespace recon::cloud {
@@ -97,3 +99,9 @@ std::vector<FpfhDescriptor> ComputeFpfhPcl(const VoxelCloud& cloud, const std::v
 }
 
 }  // namespace recon::cloud
+
+extern "C" const recon::cloud::PclBackend* recon_pcl_backend_v1() {
+  static const recon::cloud::PclBackend backend{&recon::cloud::DownsamplePcl, &recon::cloud::EstimateNormalsPcl,
+                                                &recon::cloud::ComputeFpfhPcl};
+  return &backend;
+}

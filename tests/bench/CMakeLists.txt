@@ -9,7 +9,7 @@ endif()
 if(RECON_BUILD_BENCHMARKS)
   add_executable(cloud_bench cloud_bench.cc)
   target_compile_options(cloud_bench PRIVATE ${RECON_WARNINGS})
-  target_link_libraries(cloud_bench PRIVATE stage_registration_3d recon_eval recon_test_support opencv_imgcodecs
+  target_link_libraries(cloud_bench PRIVATE stage_registration_3d recon_pcl recon_eval recon_test_support opencv_imgcodecs
                         benchmark::benchmark)
 endif()
 if(RECON_BUILD_BENCHMARKS)

@@ -77,6 +77,31 @@ TEST(CliTest, EvalErrorsNameTheFile) {
   EXPECT_EQ(Recon({"eval", (dir / "none.txt").string(), (dir / "bad.txt").string()}).exit_code, 3);
 }
 
+// cloud.backend 'pcl' is a shared library loaded beside the binary on first use (the binary does not
+// link PCL): it runs from the build tree, and a binary without the library beside it fails with
+// exit code 4 naming the library, after the stages before the features have been cached.
+TEST(CliTest, PclBackendLoadsBesideTheBinary) {
+  TempDir dir;
+  const std::vector<std::string> args = {"run", DeskSession().string(), "--work", (dir / "work").string(), "-q",
+                                         "--set", "cloud.backend=pcl", "--until", "features_3d"};
+  const CommandResult ok = Recon(args);
+  ASSERT_EQ(ok.exit_code, 0) << ok.err;
+  const nlohmann::json cloud = StageOf(RunJson(dir / "work", "rgbd_dataset_freiburg1_desk_9frames"), "features_3d");
+  EXPECT_EQ(cloud.at("computed").get<int>(), 9) << cloud.dump();
+
+  std::filesystem::copy_file(ReconBinary(), dir / "recon");
+  std::vector<std::string> alone = {(dir / "recon").string()};
+  alone.insert(alone.end(), args.begin(), args.end());
+  alone[4] = (dir / "work2").string();
+  const CommandResult missing = RunCommand(alone);
+  EXPECT_EQ(missing.exit_code, 4) << missing.err;
+  EXPECT_NE(missing.err.find((dir / "librecon_pcl.so").string()), std::string::npos) << missing.err;
+  size_t decoded = 0;  // what was computed before the failure stays cached
+  for (const auto& e : std::filesystem::recursive_directory_iterator(dir / "work2" / "cache" / "decode"))
+    decoded += e.path().filename() == "manifest.json";
+  EXPECT_EQ(decoded, 9u);
+}
+
 TEST(CliTest, InspectShowsCacheAndRuns) {
   TempDir work;
   ASSERT_EQ(Recon({"run", DeskSession().string(), "--work", work.path().string(), "-q"}).exit_code, 0);

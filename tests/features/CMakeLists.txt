@@ -1,3 +1,3 @@
 recon_add_test(features_test SOURCES orb_features_test.cc DEPS stage_features_core opencv_imgcodecs opencv_features2d
   opencv_imgproc)
-recon_add_test(cloud_features_test SOURCES cloud_features_test.cc DEPS stage_cloud_core opencv_imgcodecs)
+recon_add_test(cloud_features_test SOURCES cloud_features_test.cc DEPS stage_cloud_core recon_pcl opencv_imgcodecs)
