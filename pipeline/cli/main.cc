@@ -1,6 +1,7 @@
 // recon: offline batch RGB-D(+IMU) reconstruction. Exit codes: 0 ok, 1 internal error, 2 usage or
 // config error, 3 bad input data, 4 I/O error.
 #include <CLI/CLI.hpp>
+#include <dlfcn.h>
 #include <malloc.h>
 
 #include <exception>
@@ -18,6 +19,15 @@ int main(int argc, char** argv) {
   // in the heap (below 64 MB) and not trimming it (below 256 MB of free top) reuses the pages.
   mallopt(M_MMAP_THRESHOLD, 64 << 20);
   mallopt(M_TRIM_THRESHOLD, 256 << 20);
+  // Debian's libblas.so.3 / liblapack.so.3 may be OpenBLAS (pthreads), which starts a worker thread
+  // per extra core when it is loaded; each busy-waits (sched_yield) for ~2^28 cycles before sleeping,
+  // and again after every threaded call. Our BLAS work (SuiteSparse / Ceres on pose graphs of a few
+  // hundred poses) is small and the stages already use every core, so BLAS runs single-threaded and
+  // its server is stopped here: on a warm re-run of fr3/teddy the spinning thread took ~0.1 s of one of
+  // the two cores. Other BLAS implementations do not have these symbols; nothing happens then.
+  if (auto set_threads = reinterpret_cast<void (*)(int)>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads")))
+    set_threads(1);
+  if (auto shutdown = reinterpret_cast<int (*)()>(dlsym(RTLD_DEFAULT, "blas_thread_shutdown_"))) shutdown();
   recon::Logger log;
   CLI::App app{"recon: offline batch RGB-D(+IMU) reconstruction with a content-addressed stage cache.\n"
                "Exit codes: 0 success, 1 internal error, 2 usage/config error, 3 bad input data, 4 I/O error."};

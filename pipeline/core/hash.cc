@@ -5,6 +5,7 @@
 
 #include <cstdio>
 #include <cstring>
+#include <memory>
 #include <vector>
 
 #include "pipeline/core/error.h"
@@ -58,9 +59,14 @@ Digest HashFile(const std::filesystem::path& path) {
   std::FILE* f = std::fopen(path.c_str(), "rb");
   if (f == nullptr) throw InputError(path.string() + ": cannot open for reading");
   Hasher hasher;
-  std::vector<char> buf(1 << 20);
+  // One buffer per thread, not zeroed per file (a fresh zeroed 1 MiB per input file was a third of
+  // the hashing's time on a warm re-run). Read, not mapped: an input truncated meanwhile is then a
+  // read error, not SIGBUS.
+  constexpr size_t kBuffer = size_t{1} << 20;
+  thread_local const std::unique_ptr<char[]> buffer(new char[kBuffer]);
+  char* const buf = buffer.get();
   size_t n;
-  while ((n = std::fread(buf.data(), 1, buf.size(), f)) > 0) hasher.Update(buf.data(), n);
+  while ((n = std::fread(buf, 1, kBuffer, f)) > 0) hasher.Update(buf, n);
   const bool failed = std::ferror(f) != 0;
   std::fclose(f);
   if (failed) throw InputError(path.string() + ": read error");
