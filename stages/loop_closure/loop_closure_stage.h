@@ -53,7 +53,8 @@ struct LoopRecord {
 class LoopClosureStage {
  public:
   static constexpr const char* kName = "loop_closure";
-  static constexpr int kVersion = 1;
+  // 2: ICP's normal equations summed in fixed chunks (parallel): estimates differ in the last bits.
+  static constexpr int kVersion = 2;
 
   LoopClosureStage(RunContext* ctx, const SessionInfo& session, const FeaturesStage& features,
                    const CloudStage& clouds, const RegistrationStage& registration, const LoopClosureOptions& options,

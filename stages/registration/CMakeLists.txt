@@ -8,7 +8,7 @@ recon_add_module(stage_registration_core
 recon_add_module(stage_registration_3d
   SOURCES icp.cc global_registration.cc
   PUBLIC_DEPS stage_cloud_core recon_config recon_core Eigen3::Eigen
-  PRIVATE_DEPS fmt::fmt lz4)
+  PRIVATE_DEPS fmt::fmt lz4 TBB::tbb)
 
 recon_add_module(stage_registration
   SOURCES registration_stage.cc register_2d.cc register_3d.cc imu_odometry.cc pair_vote.cc

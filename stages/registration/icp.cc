@@ -17,10 +17,14 @@
 
 #include <Eigen/Eigenvalues>
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <utility>
+#include <vector>
 
 #include <fmt/format.h>
 
@@ -90,6 +94,35 @@ bool CellOf(const Eigen::Vector3d& p, double inv_cell, CellKey* key, Eigen::Vect
   return true;
 }
 
+// Sorts (cell, index) pairs built in increasing index order into (cell, index) order, as std::sort
+// would: a stable least-significant-digit radix sort by the cell, 8 bits per pass, skipping the
+// passes whose byte all keys share (cells of one cloud span a few hundred per axis). ~4x faster than
+// std::sort on the 10^4 pairs of a level, where the sorts were an eighth of the registration's time.
+void SortByCell(std::vector<std::pair<CellKey, int>>* keyed) {
+  const size_t n = keyed->size();
+  if (n < 64) {
+    std::sort(keyed->begin(), keyed->end());
+    return;
+  }
+  std::vector<std::pair<CellKey, int>> buffer(n);
+  auto* from = keyed;
+  auto* to = &buffer;
+  for (int shift = 0; shift < 64; shift += 8) {
+    size_t count[256] = {};
+    for (const auto& kv : *from) ++count[(kv.first >> shift) & 0xff];
+    if (count[((*from)[0].first >> shift) & 0xff] == n) continue;  // one byte value: nothing to do
+    size_t offset = 0;
+    for (size_t& c : count) {
+      const size_t here = c;
+      c = offset;
+      offset += here;
+    }
+    for (const auto& kv : *from) (*to)[count[(kv.first >> shift) & 0xff]++] = kv;
+    std::swap(from, to);
+  }
+  if (from != keyed) keyed->swap(buffer);
+}
+
 // Points bucketed into cubic cells, stored contiguously cell by cell; an open-addressing table
 // (Fibonacci hashing, linear probing) maps a cell to its run.
 class VoxelHash {
@@ -100,7 +133,7 @@ class VoxelHash {
     CellKey key = 0;
     for (size_t i = 0; i < points.size(); ++i)
       if (CellOf(points[i], inv_cell_, &key)) keyed.emplace_back(key, static_cast<int>(i));
-    std::sort(keyed.begin(), keyed.end());
+    SortByCell(&keyed);
     int bits = 4;
     while ((size_t{1} << bits) < 2 * keyed.size()) ++bits;
     shift_ = 64 - bits;
@@ -207,7 +240,7 @@ LevelCloud Downsample(const CloudFeatures& c, const std::vector<int>& valid, dou
     CellKey key = 0;
     for (int i : valid)
       if (CellOf(c.points[i].cast<double>(), 1 / v, &key)) keyed.emplace_back(key, i);
-    std::sort(keyed.begin(), keyed.end());
+    SortByCell(&keyed);
     const size_t n = keyed.size();
     for (size_t b = 0, e = 0; b < n; b = e) {
       e = b + 1;
@@ -268,14 +301,21 @@ Eigen::Isometry3d Retract(const Eigen::Isometry3d& T, const Vector6d& delta) {
 // x the largest get no update (solution remapping, Zhang, Kaess & Singh, ICRA 2016): a plane's
 // in-plane motion under point-to-plane stays at the initial guess instead of drifting with the
 // normals' noise, while coloured ICP, whose photometric rows see it, moves it.
-bool GaussNewtonStep(const LevelCloud& target, const LevelCloud& source, const VoxelHash& grid, double max_distance,
-                     bool coloured, double delta_geometric, bool depth_weighting, const Eigen::Vector3d& centre,
-                     double radius, const Eigen::Isometry3d& T, Vector6d* step) {
+// The normal equations of a range of source points (GaussNewtonStep's terms, in point order).
+struct NormalEquations {
   Matrix6d H = Matrix6d::Zero();
   Vector6d b = Vector6d::Zero();
   int n = 0;
+};
+
+NormalEquations Accumulate(const LevelCloud& target, const LevelCloud& source, const VoxelHash& grid,
+                           double max_distance, bool coloured, double delta_geometric, bool depth_weighting,
+                           const Eigen::Vector3d& centre, const Eigen::Isometry3d& T, size_t begin, size_t end) {
+  NormalEquations ne;
+  Matrix6d& H = ne.H;
+  Vector6d& b = ne.b;
   const Eigen::Matrix3d R = T.linear();
-  for (size_t k = 0; k < source.points.size(); ++k) {
+  for (size_t k = begin; k < end; ++k) {
     const Eigen::Vector3d& q = source.points[k];
     const Eigen::Vector3d s = T * q;
     double d2 = 0;
@@ -303,7 +343,31 @@ bool GaussNewtonStep(const LevelCloud& target, const LevelCloud& source, const V
       H.noalias() += w * J_g * J_g.transpose();
       b.noalias() += (w * r_g) * J_g;
     }
-    ++n;
+    ++ne.n;
+  }
+  return ne;
+}
+
+bool GaussNewtonStep(const LevelCloud& target, const LevelCloud& source, const VoxelHash& grid, double max_distance,
+                     bool coloured, double delta_geometric, bool depth_weighting, const Eigen::Vector3d& centre,
+                     double radius, const Eigen::Isometry3d& T, Vector6d* step) {
+  // Fixed chunks of source points accumulated in parallel and summed in chunk order: the sums, and
+  // so the step, are the same for any thread count.
+  constexpr size_t kChunk = 1024;
+  const size_t points = source.points.size(), chunks = (points + kChunk - 1) / kChunk;
+  std::vector<NormalEquations> parts(chunks);
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, chunks, 1), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t c = r.begin(); c != r.end(); ++c)
+      parts[c] = Accumulate(target, source, grid, max_distance, coloured, delta_geometric, depth_weighting, centre, T,
+                            c * kChunk, std::min(points, (c + 1) * kChunk));
+  });
+  Matrix6d H = Matrix6d::Zero();
+  Vector6d b = Vector6d::Zero();
+  int n = 0;
+  for (const NormalEquations& p : parts) {
+    H += p.H;
+    b += p.b;
+    n += p.n;
   }
   if (n < kMinCorrespondences) return false;
   Vector6d scale;  // delta' = S delta_s: minimise 1/2 delta_s^T (S H S) delta_s + (S b)^T delta_s

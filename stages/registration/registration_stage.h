@@ -70,7 +70,8 @@ class RegistrationStage {
  public:
   static constexpr const char* kName = "registration";
   // 2: pair entries carry the information of their 2d / 3d sub-estimates (for the vote).
-  static constexpr int kVersion = 2;
+  // 3: ICP's normal equations summed in fixed chunks (parallel): estimates differ in the last bits.
+  static constexpr int kVersion = 3;
 
   RegistrationStage(RunContext* ctx, const SessionInfo& session, const FeaturesStage& features,
                     const CloudStage& clouds, const RegistrationOptions& options, const MatchOptions& match,
