@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <cerrno>
+#include <charconv>
 #include <cmath>
 #include <cstdlib>
 
@@ -42,6 +43,17 @@ void ForEachDataLine(std::string_view text,
 
 bool ParseDouble(std::string_view s, double* out) {
   if (s.empty() || s.size() > 64) return false;
+  // Plain decimal numbers through std::from_chars (correctly rounded like strtod, ~5x faster: a
+  // session's ground truth, ~8,000 lines of 8 numbers, is read three times per run); anything else
+  // (a leading '+', hex, out of range) takes strtod's path below, so what is accepted is unchanged.
+  {
+    double v = 0;
+    const auto [end, ec] = std::from_chars(s.data(), s.data() + s.size(), v);
+    if (ec == std::errc() && end == s.data() + s.size()) {
+      *out = v;
+      return true;
+    }
+  }
   char buf[65];
   s.copy(buf, s.size());
   buf[s.size()] = '\0';
