@@ -131,6 +131,7 @@ Calibration2d Calibrate2dVariance(const std::vector<AgreeingPair>& pairs, double
   const size_t needed = std::max<size_t>(min_pairs, 7);  // the bias test needs a sample covariance
   if (pairs.size() < needed) {
     out.reason = fmt::format("{} agreeing pairs, fewer than the {} needed", pairs.size(), needed);
+    out.too_few = true;
     return out;
   }
   struct Prepared {
@@ -201,6 +202,14 @@ void RefuseCombined(double factor_2d, double factor_3d, Edge* edge) {
   edge->T_i_j = fused.T_i_j;
   edge->information = fused.information;
   edge->diagnostics["variance_factors"] = {{"2d", factor_2d}, {"3d", factor_3d}};
+}
+
+void UseThreeDOfAgreement(Edge* edge) {
+  const std::optional<AgreeingPair> p = AgreeingPairOf(*edge);
+  if (!p) return;
+  edge->T_i_j = p->T3d;
+  edge->information = p->info3d;
+  edge->diagnostics["fusion"] = "3d alone: too few agreeing pairs to check the 2d information";
 }
 
 Edge FuseEstimates(const Edge& a, const Edge& b) {

@@ -66,16 +66,23 @@ std::optional<AgreeingPair> AgreeingPairOf(const Edge& combined);
 // significant (Hotelling T^2 above the chi-square(6) 99.9% quantile) the factor stays 1, as it does
 // when the differences are already within the covariances or there are fewer than `min_pairs` pairs.
 struct Calibration2d {
-  double factor = 1;     // the 2D covariance factor s
-  double bias_t2 = 0;    // Hotelling T^2 of the mean 2D-3D difference
-  size_t pairs = 0;      // agreeing pairs used
-  std::string reason;    // why the factor is what it is
+  double factor = 1;       // the 2D covariance factor s
+  double bias_t2 = 0;      // Hotelling T^2 of the mean 2D-3D difference
+  size_t pairs = 0;        // agreeing pairs used
+  bool too_few = false;    // fewer than min_pairs: the 2D information could not be checked
+  std::string reason;      // why the factor is what it is
 };
 Calibration2d Calibrate2dVariance(const std::vector<AgreeingPair>& pairs, double factor_3d, size_t min_pairs);
 
 // Re-fuses a combined edge's agreeing estimates with the 2D and 3D informations divided by their
 // factors; `edge` unchanged when its path is not an agreement.
 void RefuseCombined(double factor_2d, double factor_3d, Edge* edge);
+
+// A combined edge's agreeing pair as its 3D estimate (ICP refined from the 2D guess) with the 3D
+// information alone: for sessions with too few agreeing pairs to check the 2D information, which on
+// real data claims ~40x too small a variance (docs/registration.md) and would otherwise hold such an
+// edge rigid in the pose graph. `edge` unchanged when its path is not an agreement.
+void UseThreeDOfAgreement(Edge* edge);
 
 // A compact JSON summary of an edge (ok, reason, T, information, inliers, rmse and key diagnostics).
 nlohmann::json EdgeSummary(const Edge& e);

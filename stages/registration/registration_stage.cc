@@ -254,13 +254,17 @@ void RegistrationStage::RunVisionOnly(SequentialStats* stats) {
       if (const auto p = AgreeingPairOf(e)) agreeing.push_back(*p);
     calibration_ = Calibrate2dVariance(agreeing, options_.combine.variance_factor_3d,
                                        static_cast<size_t>(std::max(1, options_.combine.calibration_min_pairs)));
-    // Only a measured excess re-fuses: otherwise (bias, too few pairs, already consistent) the pairs
-    // keep the fusion of their model informations.
-    if (calibration_.factor > 1) {
+    // A measured excess re-fuses. With too few agreeing pairs to check the 2D information at all,
+    // agreeing pairs take their 3D estimate alone (fr3/cabinet: 6 of 57 pairs agree, and fusing
+    // them with the unchecked 2D information left the optimised trajectory 1.5 mm worse than 3D
+    // alone). Otherwise (bias, already consistent) they keep the fusion of the model informations.
+    const bool refuse = calibration_.factor > 1, three_d = calibration_.too_few;
+    if (refuse || three_d) {
       const double f2 = calibration_.factor, f3 = options_.combine.variance_factor_3d;
-      for (Edge& e : edges_) RefuseCombined(f2, f3, &e);
+      const auto update = [&](Edge* e) { refuse ? RefuseCombined(f2, f3, e) : UseThreeDOfAgreement(e); };
+      for (Edge& e : edges_) update(&e);
       for (size_t k = 1; k < frames.size(); ++k) {
-        RefuseCombined(f2, f3, &odometry_[k - 1]);
+        update(&odometry_[k - 1]);
         poses_[k] = poses_[from[k]] * odometry_[k - 1].T_i_j;
         SettleStep(k);
       }

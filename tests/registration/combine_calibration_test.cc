@@ -77,6 +77,8 @@ TEST(Calibrate2dVariance, BiasedPathOrTooFewPairsKeepFactorOne) {
 
   const Calibration2d few = Calibrate2dVariance(Simulate(6.0, 10), 1.0, 20);
   EXPECT_EQ(few.factor, 1.0);
+  EXPECT_TRUE(few.too_few);
+  EXPECT_FALSE(biased.too_few);
   EXPECT_NE(few.reason.find("fewer than"), std::string::npos) << few.reason;
 }
 
@@ -122,6 +124,17 @@ TEST(RefuseCombined, FusesAgreeingPairsWithTheFactorsAndLeavesOthersAlone) {
   RefuseCombined(1e8, 1.0, &chose);
   EXPECT_EQ(before.matrix(), chose.T_i_j.matrix());
   EXPECT_FALSE(chose.diagnostics.contains("variance_factors"));
+
+  // Unchecked 2D information (too few agreeing pairs): the 3D estimate and information alone.
+  Edge alone = combined;
+  UseThreeDOfAgreement(&alone);
+  EXPECT_EQ(alone.T_i_j.matrix(), IsometryFromJson(EdgeSummary(e3d).at("T_i_j")).matrix());
+  EXPECT_TRUE(alone.information.isApprox(InformationFromJson(EdgeSummary(e3d).at("information"))));
+  EXPECT_GT(distance(combined.T_i_j, e3d.T_i_j), 1e-6) << "the fusion had moved off the 3D estimate";
+  EXPECT_TRUE(alone.diagnostics.contains("fusion"));
+  Edge chose_alone = chose;
+  UseThreeDOfAgreement(&chose_alone);
+  EXPECT_EQ(before.matrix(), chose_alone.T_i_j.matrix());
 }
 
 }  // namespace
