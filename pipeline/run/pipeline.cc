@@ -110,8 +110,8 @@ void WriteGraphOutputs(const std::filesystem::path& run_dir, const OptimisationS
 // The odometry-only trajectory's ATE (run.json "metrics_odometry"), to compare with the optimised one.
 void EvaluateOdometry(const SessionInfo& session, const std::vector<StampedPose>& odometry, const PipelineConfig& cfg,
                       nlohmann::json* m) {
-  if (!cfg.run.evaluate || session.groundtruth_text.empty()) return;
-  const auto gt = ParseTumTrajectory(session.groundtruth_text, (session.dir / session.groundtruth_file).string());
+  if (!cfg.run.evaluate || session.groundtruth_file.empty()) return;
+  const std::vector<StampedPose>& gt = session.groundtruth;
   try {
     nlohmann::json j = MetricsToJson(EvaluateTrajectory(gt, odometry, cfg.eval));
     j["trajectory"] = "odometry.txt";
@@ -143,8 +143,8 @@ nlohmann::json EvaluatePairs(const std::vector<StampedPose>& gt, const std::vect
 // run.json "metrics". Too few associated poses is a warning, not a failure.
 void Evaluate(const SessionInfo& session, const std::vector<StampedPose>& trajectory, const std::vector<Edge>& edges,
               const PipelineConfig& cfg, Logger* log, const std::filesystem::path& run_dir, nlohmann::json* m) {
-  if (!cfg.run.evaluate || session.groundtruth_text.empty()) return;
-  const auto gt = ParseTumTrajectory(session.groundtruth_text, (session.dir / session.groundtruth_file).string());
+  if (!cfg.run.evaluate || session.groundtruth_file.empty()) return;
+  const std::vector<StampedPose>& gt = session.groundtruth;
   try {
     const TrajectoryMetrics metrics = EvaluateTrajectory(gt, trajectory, cfg.eval);
     nlohmann::json j = MetricsToJson(metrics, /*per_pose=*/true);

@@ -62,7 +62,7 @@ struct SessionInfo {
   Eigen::Isometry3d cam_from_imu = Eigen::Isometry3d::Identity();
   Eigen::Vector3d gravity = Eigen::Vector3d(0, 0, -9.81);  // world frame, when session.yaml gives it
   bool gravity_known = false;
-  std::string groundtruth_text;      // groundtruth.txt as read (empty when none)
+  std::vector<StampedPose> groundtruth;  // groundtruth.txt, parsed once here (empty when none)
   std::string groundtruth_file;      // relative path, empty when none
   Digest imu_digest;                 // content of the IMU data as used (samples, extrinsic, offset)
 };

@@ -232,8 +232,7 @@ SessionInfo ReadSession(const fs::path& dir_in, const DecodeOptions& opts) {
   ReadImu(dir, yaml, &s);
   if (fs::is_regular_file(dir / "groundtruth.txt")) {
     s.groundtruth_file = "groundtruth.txt";
-    s.groundtruth_text = ReadInputFile(dir / "groundtruth.txt");
-    ParseTumTrajectory(s.groundtruth_text, (dir / "groundtruth.txt").string());  // validate now
+    s.groundtruth = ParseTumTrajectory(ReadInputFile(dir / "groundtruth.txt"), (dir / "groundtruth.txt").string());
   }
   return s;
 }

@@ -77,24 +77,32 @@ class RecentKeys {
   std::array<uint64_t, 256> slots_;
 };
 
+// The cell (unit grid) holding p.
+Eigen::Vector3i CellOfPoint(const Eigen::Vector3d& p) {
+  return Eigen::Vector3i(static_cast<int>(std::floor(p.x())), static_cast<int>(std::floor(p.y())),
+                         static_cast<int>(std::floor(p.z())));
+}
+
+// Where, as a fraction of d, the segment a + t d starting in `cell` first crosses a face of it on
+// `axis` (infinity when it does not move along the axis).
+double FirstCrossing(const Eigen::Vector3d& a, const Eigen::Vector3d& d, const Eigen::Vector3i& cell, int axis) {
+  if (d[axis] > 0) return (cell[axis] + 1 - a[axis]) / d[axis];
+  if (d[axis] < 0) return (cell[axis] - a[axis]) / d[axis];
+  return std::numeric_limits<double>::infinity();
+}
+
 // Visits the cells (unit grid) a segment a -> b crosses, in order (Amanatides & Woo 1987).
 template <class Visit>
 void TraverseSegment(const Eigen::Vector3d& a, const Eigen::Vector3d& b, Visit&& visit) {
-  Eigen::Vector3i cell(static_cast<int>(std::floor(a.x())), static_cast<int>(std::floor(a.y())),
-                       static_cast<int>(std::floor(a.z())));
-  const Eigen::Vector3i end(static_cast<int>(std::floor(b.x())), static_cast<int>(std::floor(b.y())),
-                            static_cast<int>(std::floor(b.z())));
+  Eigen::Vector3i cell = CellOfPoint(a);
+  const Eigen::Vector3i end = CellOfPoint(b);
   const Eigen::Vector3d d = b - a;
   Eigen::Vector3i step;
   Eigen::Vector3d t_max, t_delta;
   for (int i = 0; i < 3; ++i) {
-    if (d[i] > 0) {
-      step[i] = 1, t_max[i] = (cell[i] + 1 - a[i]) / d[i], t_delta[i] = 1 / d[i];
-    } else if (d[i] < 0) {
-      step[i] = -1, t_max[i] = (cell[i] - a[i]) / d[i], t_delta[i] = -1 / d[i];
-    } else {
-      step[i] = 0, t_max[i] = t_delta[i] = std::numeric_limits<double>::infinity();
-    }
+    step[i] = d[i] > 0 ? 1 : d[i] < 0 ? -1 : 0;
+    t_max[i] = FirstCrossing(a, d, cell, i);
+    t_delta[i] = step[i] != 0 ? step[i] / d[i] : std::numeric_limits<double>::infinity();
   }
   const int steps = (end - cell).cwiseAbs().sum();
   visit(cell);
@@ -276,13 +284,10 @@ std::vector<TsdfVolume::Key> TsdfVolume::TouchedBlocks(const cv::Mat& depth_m, c
           const Eigen::Vector3d dir = R * ray->unit * inv_side;
           const double r = d * ray->length;  // distance to the measured point along the ray, m
           const Eigen::Vector3d a = centre + dir * (r - trunc), b = centre + dir * (r + trunc);
-          const Eigen::Vector3i cell_a(static_cast<int>(std::floor(a.x())), static_cast<int>(std::floor(a.y())),
-                                       static_cast<int>(std::floor(a.z())));
-          const Eigen::Vector3i cell_b(static_cast<int>(std::floor(b.x())), static_cast<int>(std::floor(b.y())),
-                                       static_cast<int>(std::floor(b.z())));
+          const Eigen::Vector3i cell_a = CellOfPoint(a), cell_b = CellOfPoint(b);
           // A band within one cell, or crossing one face, touches exactly its two end cells. Across
-          // two faces the middle cell is the one the face crossed first opens: the traversal's own
-          // comparison of its first crossing parameters (below), without the rest of its set-up.
+          // two faces the middle cell is the one the face crossed first opens, by the traversal's
+          // own FirstCrossing comparison, without the rest of its set-up.
           // Only bands crossing three or more faces (rare: the band is one block side long) are
           // traversed. Neighbouring pixels mostly touch the same cells: those are not emitted again.
           const Eigen::Vector3i delta = cell_b - cell_a;
@@ -302,11 +307,8 @@ std::vector<TsdfVolume::Key> TsdfVolume::TouchedBlocks(const cv::Mat& depth_m, c
             if (j < 0) {
               middle[i] += delta[i] / 2;
             } else {
-              const auto t = [&](int axis) {  // as TraverseSegment's t_max
-                const double d = b[axis] - a[axis];
-                return (delta[axis] > 0 ? cell_a[axis] + 1 - a[axis] : cell_a[axis] - a[axis]) / d;
-              };
-              const int first = t(j) < t(i) ? j : i;
+              const Eigen::Vector3d seg = b - a;  // TraverseSegment's own first crossings decide
+              const int first = FirstCrossing(a, seg, cell_a, j) < FirstCrossing(a, seg, cell_a, i) ? j : i;
               middle[first] += delta[first];
             }
             if (cell_a == last_a && cell_b == last_b && middle == last_middle) continue;

@@ -12,8 +12,6 @@
 namespace recon::cloud {
 
 constexpr int64_t kCellRange = int64_t{1} << 20;  // cells per axis either side of the origin
-using recon::CellTable;
-using recon::kNoCell;
 
 // The cell of coordinate c for cells of side 1 / inv_side: floor(c * inv_side), as pcl::VoxelGrid.
 inline int64_t CellOf(float c, float inv_side) {

@@ -254,10 +254,10 @@ void RegistrationStage::RunVisionOnly(SequentialStats* stats) {
       if (const auto p = AgreeingPairOf(e)) agreeing.push_back(*p);
     calibration_ = Calibrate2dVariance(agreeing, options_.combine.variance_factor_3d,
                                        static_cast<size_t>(std::max(1, options_.combine.calibration_min_pairs)));
-    // A measured excess re-fuses. With too few agreeing pairs to check the 2D information at all,
-    // agreeing pairs take their 3D estimate alone (fr3/cabinet: 6 of 57 pairs agree, and fusing
-    // them with the unchecked 2D information left the optimised trajectory 1.5 mm worse than 3D
-    // alone). Otherwise (bias, already consistent) they keep the fusion of the model informations.
+    // A measured excess re-fuses. With too few agreeing pairs to check the 2D information at all
+    // (fr3/cabinet: 6 of 57), agreeing pairs take their 3D estimate alone: the unchecked 2D
+    // information (~40x too small a variance on real data) held them rigid in the pose graph.
+    // Otherwise (bias, already consistent) they keep the fusion of the model informations.
     const bool refuse = calibration_.factor > 1, three_d = calibration_.too_few;
     if (refuse || three_d) {
       const double f2 = calibration_.factor, f3 = options_.combine.variance_factor_3d;
