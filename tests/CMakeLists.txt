@@ -25,3 +25,4 @@ recon_add_test(decode_test SOURCES decode/session_reader_test.cc decode/decode_s
   DEPS stage_decode stage_depth_filter opencv_imgcodecs)
 recon_add_test(run_test SOURCES run/pipeline_config_test.cc DEPS recon_pipeline yaml-cpp)
 add_subdirectory(report)
+add_subdirectory(scripts)
