@@ -1,7 +1,7 @@
-// A small open-addressing hash from a packed 63-bit grid cell to an int (a slot, a run, an index):
-// linear probing, splitmix64's finaliser as the hash, grown at half load. Used where
-// std::unordered_map's node per key dominated (the cloud steps' voxel grid and neighbour runs, the
-// export's point cloud).
+// Integer grid cells packed into 63 bits, and a small open-addressing hash from a packed cell to an
+// int (a slot, a run, an index): linear probing, splitmix64's finaliser as the hash, grown at half
+// load. Used where std::unordered_map's node per key dominated (the cloud steps' voxel grid and
+// neighbour runs, the export's point cloud).
 #pragma once
 
 #include <cstddef>
@@ -10,7 +10,18 @@
 
 namespace recon {
 
-constexpr uint64_t kNoCell = ~uint64_t{0};  // never a packed cell (bit 63 is unused)
+constexpr int64_t kCellRange = int64_t{1} << 20;  // cells per axis either side of the origin
+constexpr uint64_t kNoCell = ~uint64_t{0};         // never a packed cell (bit 63 is unused)
+
+inline bool InCellRange(int64_t c) { return c > -kCellRange && c < kCellRange; }
+
+// 21 bits per axis. Out-of-range cells wrap; that is harmless where cells only select candidates
+// that are then tested by distance, and callers that need unique cells check InCellRange.
+inline uint64_t PackCell(int64_t x, int64_t y, int64_t z) {
+  constexpr uint64_t kMask = (uint64_t{1} << 21) - 1;
+  const auto bits = [](int64_t c) { return static_cast<uint64_t>(c + kCellRange) & kMask; };
+  return (bits(x) << 42) | (bits(y) << 21) | bits(z);
+}
 
 // Packed cell -> int (a slot or a run), linear probing, grown at half load.
 class CellTable {

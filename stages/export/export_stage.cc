@@ -79,11 +79,13 @@ void ExportStage::AddFramePoints(const cv::Mat& depth, const cv::Mat& bgr, const
         const float z = depth.at<float>(v, u);
         if (!(z > 0) || z > max_depth) continue;
         const Eigen::Vector3d p = T * K.Backproject(u, v, z);
-        const int64_t x = static_cast<int64_t>(std::floor(p.x() * inv)) + (1 << 20);
-        const int64_t y = static_cast<int64_t>(std::floor(p.y() * inv)) + (1 << 20);
-        const int64_t w = static_cast<int64_t>(std::floor(p.z() * inv)) + (1 << 20);
-        if (x < 0 || y < 0 || w < 0 || x >= (1 << 21) || y >= (1 << 21) || w >= (1 << 21)) continue;
-        const uint64_t key = (static_cast<uint64_t>(x) << 42) | (static_cast<uint64_t>(y) << 21) | static_cast<uint64_t>(w);
+        const int64_t x = static_cast<int64_t>(std::floor(p.x() * inv));
+        const int64_t y = static_cast<int64_t>(std::floor(p.y() * inv));
+        const int64_t w = static_cast<int64_t>(std::floor(p.z() * inv));
+        // Cells in [-kCellRange, kCellRange) on every axis, so that packing them cannot wrap.
+        const auto in_range = [](int64_t c) { return c >= -kCellRange && c < kCellRange; };
+        if (!in_range(x) || !in_range(y) || !in_range(w)) continue;
+        const uint64_t key = PackCell(x, y, w);
         cloud->samples[first + n] = {key, p};
         cloud->sample_colours[first + n] = bgr.at<cv::Vec3b>(v, u);
         ++n;
