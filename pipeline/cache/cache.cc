@@ -5,6 +5,7 @@
 #include <atomic>
 #include <cerrno>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 
 #include "pipeline/core/error.h"
@@ -71,6 +72,7 @@ struct Cache::Counters {
 Cache::Cache(std::filesystem::path root, Logger* log)
     : root_(std::move(root)), log_(log), counters_(std::make_unique<Counters>()) {
   CreateDirectories(root_);
+  if (const char* stage = std::getenv(kInjectWriteFailureVariable); stage != nullptr) inject_write_failure_ = stage;
 }
 
 Cache::~Cache() = default;
@@ -203,6 +205,9 @@ EntryWriter::Result EntryWriter::Commit(bool replace) {
                              {"ingredients", key_.ingredients},
                              {"files", files_},
                              {"meta", meta_}};
+  if (!cache_->inject_write_failure_.empty() && cache_->inject_write_failure_ == stage_)
+    throw IoError(fmt::format("{}: write failed: injected failure ({}={})", (tmp_dir_ / kManifestName).string(),
+                              kInjectWriteFailureVariable, stage_));
   WriteFile(tmp_dir_ / kManifestName, manifest.dump(1));
   const std::filesystem::path target = cache_->EntryDir(stage_, key_.digest);
   CreateDirectories(target.parent_path());

@@ -106,6 +106,11 @@ class EntryWriter {
   bool committed_ = false;
 };
 
+// Fault injection for the tests of what a failed run leaves behind: with this environment variable
+// set to a stage name, every new entry of that stage fails to write its manifest with IoError, as a
+// full disk would make it fail (README, "Exit codes").
+inline constexpr const char* kInjectWriteFailureVariable = "RECON_INJECT_WRITE_FAILURE";
+
 class Cache {
  public:
   // `root` is created if missing. `log` receives the warnings about damaged entries.
@@ -141,6 +146,7 @@ class Cache {
 
   std::filesystem::path root_;
   Logger* log_;
+  std::string inject_write_failure_;  // kInjectWriteFailureVariable's stage, or empty
   struct Counters;
   std::unique_ptr<Counters> counters_;
 };

@@ -28,8 +28,11 @@ Action AddCompareCommand(CLI::App* app, Logger* log) {
   app->add_flag("-q,--quiet", a->quiet, "only warnings and errors on stderr");
   app->footer(
       FailRulesHelp() +
+      "A run folder is WORK/runs/NAME (the last complete run) or WORK/runs/NAME.failed (a failed attempt: what it "
+      "produced before it failed).\n"
       "Exit codes: 0 compared (differences are not failures), 2 usage or a bad --fail-on rule, 3 a run "
-      "folder or its run.json missing or invalid, 4 the HTML file cannot be written, 5 a --fail-on rule fired.");
+      "folder or its manifest missing or invalid, 4 the HTML file cannot be written, 5 a --fail-on rule fired or "
+      "its metric is missing.");
   return [a, log]() {
     if (a->quiet) log->SetLevel(LogLevel::kWarn);
     std::string joined;
@@ -39,7 +42,11 @@ Action AddCompareCommand(CLI::App* app, Logger* log) {
     const Comparison c = CompareRuns(a->run_a, a->run_b, CompareOptions{}, log);
     const std::vector<RuleOutcome> outcomes = EvaluateFailRules(rules, c);
     bool fired = false;
-    for (const RuleOutcome& o : outcomes) fired = fired || o.fired;
+    for (const RuleOutcome& o : outcomes) fired = fired || FailsGate(o);
+    for (const RunInfo* r : {&c.a, &c.b})
+      if (r->later_failure)
+        log->Warn("compare: {}: a later attempt of this run failed ({}); comparing the last complete run",
+                  r->dir.string(), r->later_failure->string());
     if (a->json) {
       nlohmann::json j = ComparisonToJson(c);
       j["fail_on"] = nlohmann::json::array();
@@ -47,6 +54,7 @@ Action AddCompareCommand(CLI::App* app, Logger* log) {
         j["fail_on"].push_back({{"rule", o.rule.text},
                                 {"evaluated", o.evaluated},
                                 {"fired", o.fired},
+                                {"missing", o.missing},
                                 {"value", o.evaluated ? nlohmann::json(o.value) : nlohmann::json()},
                                 {"threshold", o.evaluated ? nlohmann::json(o.threshold) : nlohmann::json()}});
       std::printf("%s\n", j.dump(1).c_str());
@@ -64,7 +72,7 @@ Action AddCompareCommand(CLI::App* app, Logger* log) {
       log->Info("compare: HTML page written to {}", out.string());
     }
     for (const RuleOutcome& o : outcomes) {
-      if (o.fired)
+      if (FailsGate(o))
         log->Error("--fail-on {}", o.message);
       else if (!o.evaluated)
         log->Warn("--fail-on {}", o.message);

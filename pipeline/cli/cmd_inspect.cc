@@ -9,6 +9,8 @@
 
 #include "pipeline/cli/commands.h"
 #include "pipeline/core/error.h"
+#include "pipeline/core/fs.h"
+#include "pipeline/run/run_folder.h"
 #include "pipeline/run/run_manifest.h"
 
 namespace recon {
@@ -63,13 +65,10 @@ Action AddInspectCommand(CLI::App* app, Logger*) {
     if (!fs::is_directory(root)) throw InputError(root.string() + ": work directory does not exist");
     nlohmann::json out = {{"work", root.string()}, {"cache", nlohmann::json::object()}, {"runs", nlohmann::json::array()}};
     std::error_code ec;
-    std::vector<fs::path> stages, runs;
+    std::vector<fs::path> stages;
     for (const auto& d : fs::directory_iterator(root / "cache", ec))
       if (d.is_directory()) stages.push_back(d.path());
-    for (const auto& d : fs::directory_iterator(root / "runs", ec))
-      if (d.is_directory()) runs.push_back(d.path());
     std::sort(stages.begin(), stages.end());
-    std::sort(runs.begin(), runs.end());
     std::string text = fmt::format("work directory {}\ncache:\n", root.string());
     for (const fs::path& s : stages) {
       const CacheSummary c = SummariseStage(s);
@@ -78,32 +77,24 @@ Action AddInspectCommand(CLI::App* app, Logger*) {
                           c.in_progress ? fmt::format("  ({} unfinished)", c.in_progress) : "");
     }
     text += "runs:\n";
-    for (const fs::path& r : runs) {
-      const std::string name = r.filename().string();
-      if (!run->empty() && name != *run) continue;
-      nlohmann::json m;
-      std::string status;
-      if (fs::exists(r / "run.json")) {
-        m = ReadRunManifest(r);
-        status = m.value("status", "?");
-      } else if (fs::exists(r / "run.failed.json")) {
-        status = "failed (no successful run)";
-      } else {
-        continue;
-      }
-      nlohmann::json item = {{"name", name}, {"status", status}};
-      if (fs::exists(r / "run.failed.json")) item["last_failure"] = (r / "run.failed.json").string();
-      std::string line = fmt::format("  {:<24} {}", name, status);
-      if (m.is_object()) {
-        item["session"] = m["session"].value("path", "");
+    for (const RunListing& r : ListRuns(root / "runs")) {
+      if (!run->empty() && r.name != *run) continue;
+      nlohmann::json item = {{"name", r.name}};
+      std::string line;
+      if (r.complete) {
+        const nlohmann::json m = ReadRunManifest(*r.complete);
+        item["status"] = m.value("status", "?");
+        item["dir"] = r.complete->string();
+        item["session"] = m.value("session", nlohmann::json::object()).value("path", "");
         item["frames"] = m.value("frames_used", 0);
         item["seconds"] = m.value("seconds", 0.0);
-        line += fmt::format("  {} frames  {:.2f}s  {}", m.value("frames_used", 0), m.value("seconds", 0.0),
-                            m["session"].value("path", ""));
+        item["until"] = m.value("until", "");
+        line = fmt::format("  {:<24} {}  {} frames  {:.2f}s  {}", r.name, m.value("status", "?"),
+                           m.value("frames_used", 0), m.value("seconds", 0.0), item["session"].get<std::string>());
         if (m.contains("metrics") && m["metrics"].contains("ate_m"))
           line += fmt::format("  ATE {:.4f} m", m["metrics"]["ate_m"]["rmse"].get<double>());
         item["stages"] = nlohmann::json::array();
-        for (const auto& s : m["stages"]) {
+        for (const auto& s : m.value("stages", nlohmann::json::array())) {
           item["stages"].push_back({{"name", s["name"]}, {"items", s["items"]}, {"hits", s["hits"]},
                                     {"computed", s["computed"]}, {"digest", s["digest"]}});
           if (!run->empty())
@@ -111,8 +102,23 @@ Action AddInspectCommand(CLI::App* app, Logger*) {
                                 s["name"].get<std::string>(), s["items"].get<size_t>(), s["hits"].get<size_t>(),
                                 s["computed"].get<size_t>(), s["digest"].get<std::string>());
         }
+      } else {
+        item["status"] = "failed";
+        line = fmt::format("  {:<24} failed (no complete run)", r.name);
       }
-      if (fs::exists(r / "run.failed.json") && m.is_object()) line += "  (a later attempt failed: run.failed.json)";
+      if (r.failure) {
+        // The failed attempt: what failed, where, and where its record and partial outputs are.
+        const nlohmann::json f = nlohmann::json::parse(TryReadFile(*r.failure).value_or(""), nullptr, false);
+        const nlohmann::json error = f.is_object() ? f.value("error", nlohmann::json::object()) : nlohmann::json::object();
+        item["last_failure"] = {{"manifest", r.failure->string()},
+                                {"started", f.is_object() ? f.value("started", "") : ""},
+                                {"stage", error.value("stage", "")},
+                                {"exit_code", error.value("exit_code", 0)},
+                                {"message", error.value("message", "")}};
+        line += fmt::format("\n    {} attempt failed{} (exit {}): {}  [{}]", r.complete ? "a later" : "the",
+                            error.value("stage", "").empty() ? "" : " in " + error.value("stage", ""),
+                            error.value("exit_code", 0), error.value("message", "?"), r.failure->string());
+      }
       out["runs"].push_back(item);
       text += line + "\n";
     }

@@ -12,6 +12,7 @@
 #include "pipeline/compare/stage_comparators.h"
 #include "pipeline/core/error.h"
 #include "pipeline/core/fs.h"
+#include "pipeline/run/run_folder.h"
 
 namespace recon {
 namespace {
@@ -186,14 +187,15 @@ RunInfo LoadRun(const fs::path& dir) {
   if (!fs::is_directory(dir)) throw InputError(dir.string() + ": run folder does not exist (expected WORK/runs/NAME)");
   RunInfo r;
   r.dir = dir;
-  const fs::path file = dir / "run.json";
-  if (!fs::exists(file))
-    throw InputError(file.string() + ": missing (not a run folder, or the run failed: see run.failed.json)");
+  r.failed = IsFailedRunDir(dir);
+  const fs::path file = dir / (r.failed ? kFailedManifestName : "run.json");
+  if (!fs::exists(file)) throw InputError(file.string() + ": missing (not a run folder: expected WORK/runs/NAME)");
+  if (!r.failed) r.later_failure = LatestFailure(dir);
   r.manifest = nlohmann::json::parse(ReadInputFile(file), nullptr, false);
   if (r.manifest.is_discarded() || !r.manifest.is_object())
     throw InputError(file.string() + ": not a valid run manifest (JSON)");
   if (!r.manifest.contains("stages") || !r.manifest["stages"].is_array())
-    throw InputError((dir / "run.json").string() + ": not a run manifest (no \"stages\" list)");
+    throw InputError(file.string() + ": not a run manifest (no \"stages\" list)");
   r.name = r.manifest.value("run", dir.filename().string());
   // The cache beside the run folder (WORK/runs/NAME -> WORK/cache), else the one run.json names.
   std::error_code ec;
@@ -223,6 +225,13 @@ Comparison CompareRuns(const fs::path& run_a, const fs::path& run_b, const Compa
   const nlohmann::json sess_a = ma.value("session", nlohmann::json::object());
   const nlohmann::json sess_b = mb.value("session", nlohmann::json::object());
   c.run_rows.push_back({"run", c.a.name, c.b.name, ""});
+  const auto status = [](const RunInfo& r) {
+    const nlohmann::json error = r.manifest.value("error", nlohmann::json::object());
+    return r.failed ? "failed" + (error.value("stage", "").empty() ? "" : " in " + error.value("stage", ""))
+                    : r.manifest.value("status", "?");
+  };
+  c.run_rows.push_back({"status", status(c.a), status(c.b),
+                        c.b.later_failure ? "a later attempt of B failed: " + c.b.later_failure->string() : ""});
   c.run_rows.push_back({"session", Text(sess_a, "path"), Text(sess_b, "path"),
                         Text(sess_a, "path") == Text(sess_b, "path") ? "" : "different session folders"});
   c.run_rows.push_back(NumberRow("frames used", ma.value("frames_used", 0.0), mb.value("frames_used", 0.0), 0));

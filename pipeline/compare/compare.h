@@ -65,7 +65,10 @@ struct Divergence {
 struct RunInfo {
   std::filesystem::path dir;
   std::string name;
-  nlohmann::json manifest;                          // run.json
+  nlohmann::json manifest;                          // run.json, or a failed attempt's run.failed.json
+  bool failed = false;                              // a failed attempt's folder (WORK/runs/NAME.failed)
+  // The manifest of a failed attempt made after this complete run (LatestFailure), if any.
+  std::optional<std::filesystem::path> later_failure;
   std::optional<std::filesystem::path> cache_root;  // WORK/cache when it exists
 };
 

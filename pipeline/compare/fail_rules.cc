@@ -126,6 +126,10 @@ FailRule ParseRule(const std::string& raw, const std::vector<FailMetric>& metric
   if (value.empty()) throw fail(fmt::format("no value after '{}'", OpText(r.op)));
   if (value.find_first_of("<>=!") != std::string::npos) throw fail("more than one operator");
 
+  if (!lhs.empty() && lhs.back() == '?') {
+    r.optional = true;
+    lhs = Trim(lhs.substr(0, lhs.size() - 1));
+  }
   const size_t dot = lhs.find('.');
   r.metric = lhs.substr(0, dot);
   if (dot != std::string::npos) r.qualifier = lhs.substr(dot + 1);
@@ -160,7 +164,27 @@ FailRule ParseRule(const std::string& raw, const std::vector<FailMetric>& metric
   return r;
 }
 
+// Why a run cannot be judged: it failed (in which stage, with what error), or "" when it did not.
+std::string FailureOf(const RunInfo& r, const char* which) {
+  const nlohmann::json& m = r.manifest;
+  if (m.value("status", "") != "failed") return "";
+  const nlohmann::json error = m.value("error", nlohmann::json::object());
+  const std::string stage = error.value("stage", "");
+  return fmt::format("run {} failed{}: {}", which, stage.empty() ? "" : " in " + stage, error.value("message", "?"));
+}
+
+// Why the comparison lacks a metric, for the message.
+std::string MissingReason(const Comparison& c, const std::string& metric) {
+  for (const std::string& f : {FailureOf(c.b, "B"), FailureOf(c.a, "A")})
+    if (!f.empty()) return f;
+  const std::string until = c.b.manifest.value("until", "");
+  return fmt::format("the comparison has no {}{}", metric,
+                     until.empty() ? " (no ground truth, or no export files)" : " (run B stopped after " + until + ")");
+}
+
 }  // namespace
+
+bool FailsGate(const RuleOutcome& outcome) { return outcome.fired || outcome.missing; }
 
 std::vector<FailMetric> FailMetrics() {
   using P = PercentMeaning;
@@ -244,7 +268,10 @@ std::vector<FailMetric> FailMetrics() {
 std::string FailRulesHelp() {
   std::string out =
       "--fail-on RULES: comma-separated METRIC[.STAGE] OP VALUE, OP one of > >= < <= = == !=, VALUE a number\n"
-      "(with % where noted) or, for stage_changed, a stage name. A rule that fires makes the exit code 5.\n"
+      "(with % where noted) or, for stage_changed, a stage name. A rule that fires makes the exit code 5, and so\n"
+      "does a rule whose metric is missing (a failed run, a stage not run, no ground truth), unless written\n"
+      "METRIC?: e.g. ate_increase?>10% is only reported as not evaluated then. Every rule fails when B's latest\n"
+      "attempt failed after B (WORK/runs/NAME.failed beside it): the rules would judge an older run.\n"
       "Example: --fail-on 'ate_increase>10%,success_rate<95%,time_ratio>1.5,stage_changed=decode'\n"
       "Metrics (B is the candidate, A the baseline):\n";
   for (const FailMetric& m : FailMetrics()) out += fmt::format("  {:<22} {}\n", m.name, m.doc);
@@ -282,9 +309,19 @@ std::vector<RuleOutcome> EvaluateFailRules(const std::vector<FailRule>& rules, c
     }
     RuleOutcome o;
     o.rule = rule;
+    if (comparison.b.later_failure) {
+      o.missing = true;
+      o.message = fmt::format("{}: MISSING (B's latest attempt failed after this run: {}; the rule would judge an "
+                              "older run)",
+                              rule.text, comparison.b.later_failure->string());
+      out.push_back(o);
+      continue;
+    }
     const std::optional<MetricValue> v = m->value(comparison, stage);
     if (!v) {
-      o.message = fmt::format("{}: not evaluated (the comparison has no {})", rule.text, rule.metric);
+      o.missing = !rule.optional;
+      o.message = fmt::format("{}: {} ({})", rule.text, rule.optional ? "not evaluated" : "MISSING",
+                              MissingReason(comparison, rule.metric));
       out.push_back(o);
       continue;
     }

@@ -3,15 +3,18 @@
 //
 // Grammar (whitespace around tokens is ignored):
 //   RULES  := RULE { "," RULE }
-//   RULE   := METRIC [ "." STAGE ] OP VALUE
+//   RULE   := METRIC [ "." STAGE ] [ "?" ] OP VALUE
 //   OP     := ">" | ">=" | "<" | "<=" | "=" | "==" | "!="
 //   VALUE  := NUMBER [ "%" ]            numeric metrics
 //           | STAGE | "any"             stage_changed (with "=", "==" or "!=" only)
 // "%" means a fraction for rates, ratios and IoU (success_rate<95% is success_rate<0.95) and a
 // share of A's value for *_increase / *_drop / *_lost metrics (ate_increase>10%: B's ATE exceeds A's
 // by more than 10 % of A's); other metrics take no "%". The metrics are listed by FailMetrics()
-// (and `recon compare --help`). A rule whose metric the comparison does not have (no ground truth,
-// no export files) does not fire; it is reported as not evaluated.
+// (and `recon compare --help`). A rule whose metric the comparison does not have (a failed run, a
+// stage that did not run, no ground truth, no export files) fails the gate as a rule that fired
+// does, unless it is written with "?" (ate_increase?>10%): then it is reported as not evaluated.
+// So does every rule when B's folder is a complete run whose latest attempt failed after it: the
+// rules would judge an older run than the one just made.
 #pragma once
 
 #include <functional>
@@ -37,6 +40,7 @@ struct FailRule {
   double value = 0;      // the number (before "%" is applied)
   bool percent = false;  // the number carried "%"
   std::string name;      // the STAGE value of stage_changed
+  bool optional = false;  // written "METRIC?": a missing metric is not a failure
 };
 
 // What "%" means for a metric.
@@ -72,10 +76,14 @@ struct RuleOutcome {
   FailRule rule;
   bool evaluated = false;  // false: the comparison lacks the metric
   bool fired = false;
+  bool missing = false;    // not evaluated, and that fails the gate (the rule is not optional)
   double value = 0;      // the metric's value
   double threshold = 0;  // the rule's value with "%" applied
   std::string message;   // one line for the report
 };
+
+// True when an outcome fails the gate: it fired, or its metric is missing.
+bool FailsGate(const RuleOutcome& outcome);
 
 // Evaluates the rules; throws UsageError for a STAGE that neither run has.
 std::vector<RuleOutcome> EvaluateFailRules(const std::vector<FailRule>& rules, const Comparison& comparison);

@@ -1,7 +1,7 @@
 recon_add_module(recon_run_core
-  SOURCES cached_item.cc context.cc progress.cc
+  SOURCES cached_item.cc context.cc progress.cc run_folder.cc
   PUBLIC_DEPS recon_cache recon_core
-  PRIVATE_DEPS TBB::tbb)
+  PRIVATE_DEPS TBB::tbb nlohmann_json::nlohmann_json fmt::fmt)
 
 recon_add_module(recon_pipeline
   SOURCES pipeline.cc pipeline_config.cc run_manifest.cc batch.cc

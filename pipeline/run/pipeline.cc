@@ -9,6 +9,7 @@
 #include "pipeline/core/error.h"
 #include "pipeline/core/fs.h"
 #include "pipeline/run/context.h"
+#include "pipeline/run/run_folder.h"
 #include "pipeline/run/run_manifest.h"
 #include "stages/decode/decode_stage.h"
 #include "stages/depth_filter/depth_filter_stage.h"
@@ -194,18 +195,17 @@ RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const Co
   // The session is read first: a missing folder is a bad-input error before anything is created.
   SessionInfo session = ReadSession(req.session, cfg.decode);
   const std::string name = req.name.empty() ? session.name : req.name;
-  if (name.empty() || name.find('/') != std::string::npos || name == "." || name == "..")
-    throw UsageError(fmt::format("--name {}: a run name must be a plain folder name", name));
+  CheckRunName(name);
 
   Cache cache(req.work_dir / "cache", log);
   if (const int swept = cache.SweepStaleTemporaries())
     log->Info("removed {} unfinished cache entr{} left by interrupted runs", swept, swept == 1 ? "y" : "ies");
   RunContext ctx(&cache, log, cfg.run.threads, req.force);
+  // Everything is written into a staging folder, published as runs/NAME only when the run succeeds.
+  RunFolder folder(req.work_dir / "runs", name);
+  const std::filesystem::path& out = folder.staging();
   RunResult result;
-  result.run_dir = req.work_dir / "runs" / name;
-  std::error_code ec;
-  for (const auto& f : std::filesystem::directory_iterator(result.run_dir, ec))
-    if (IsStaleTempName(f.path().filename().string())) std::filesystem::remove(f.path(), ec);
+  result.run_dir = folder.final_dir();
   nlohmann::json& m = result.manifest;
   m = {{"recon_version", kVersionString}, {"run", name}, {"started", NowIso8601()}, {"status", "running"},
        {"threads", ctx.threads()}, {"until", req.until}, {"config", loader.ToJson()},
@@ -214,7 +214,8 @@ RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const Co
   log->Info("session {} ({} format, {} frames; intrinsics from {})", session.dir.string(), session.format,
             session.frames.size(), session.intrinsics_source);
 
-  // A failed run writes run.failed.json and leaves the last successful run's run.json and outputs alone.
+  // A failed run becomes runs/NAME.failed (run.failed.json and what it produced); runs/NAME, the last
+  // complete run, is not touched.
   auto finish = [&](const std::string& status) {
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     m["status"] = status;
@@ -224,14 +225,14 @@ RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const Co
     const std::vector<StageStats> stats = ctx.AllStats();
     for (const StageStats& s : stats) m["stages"].push_back(StageStatsToJson(s));
     if (status == "ok") {
-      CreateDirectories(result.run_dir);
-      WriteFileAtomic(result.run_dir / "timings.json", FrameTimingsToJson(ctx.FrameSeconds(), session.frames.size()).dump() + "\n");
+      WriteFileAtomic(out / "timings.json", FrameTimingsToJson(ctx.FrameSeconds(), session.frames.size()).dump() + "\n");
       m["outputs"]["timings"] = "timings.json";
-      WriteRunManifest(result.run_dir, m);
-      WriteFileAtomic(result.run_dir / "config.yaml", loader.EmitYaml());
+      WriteFileAtomic(out / "config.yaml", loader.EmitYaml());
+      WriteRunManifest(out, m);
+      folder.Publish();
     } else {
-      CreateDirectories(result.run_dir);
-      WriteFileAtomic(result.run_dir / "run.failed.json", m.dump(1) + "\n");
+      WriteFileAtomic(out / kFailedManifestName, m.dump(1) + "\n");
+      folder.PublishFailure();
     }
     return FormatStageTable(stats, seconds);
   };
@@ -242,6 +243,17 @@ RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const Co
     log->Info("outputs in {}", result.run_dir.string());
     return result;
   };
+  // The stage under way, for the failure record.
+  std::string stage = "decode";
+  auto fail = [&](const std::string& message, int exit_code) {
+    m["error"] = {{"message", message}, {"exit_code", exit_code}, {"stage", stage}};
+    try {
+      finish("failed");
+      log->Info("the failed attempt's record and outputs are in {}", FailedRunDir(result.run_dir).string());
+    } catch (const Error& e) {
+      log->Warn("could not keep the failed attempt's record: {}", e.what());
+    }
+  };
 
   try {
     DecodeStage decode(&ctx, session, cfg.decode);
@@ -251,46 +263,55 @@ RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const Co
     m["skipped_frames"] = nlohmann::json::array();
     for (const auto& f : decode.skipped()) m["skipped_frames"].push_back({{"frame", f.label}, {"reason", f.reason}});
     if (stop_after("decode")) return finish_ok();
+    stage = "depth_filter";
     DepthFilterStage depth_filter(&ctx, decode, cfg.depth_filter);
     depth_filter.Run();
     if (stop_after("depth_filter")) return finish_ok();
+    stage = "features";
     FeaturesStage features(&ctx, decode, depth_filter, cfg.features);
     features.Run();
+    stage = "features_3d";
     CloudStage clouds(&ctx, decode, depth_filter, cfg.cloud, RegistrationStage::Uses3d(cfg.registration));
     clouds.Run();
     if (stop_after("features") || stop_after("features_3d")) return finish_ok();
+    stage = "registration";
     RegistrationStage registration(&ctx, session, features, clouds, cfg.registration, cfg.matching, cfg.ransac,
                                    cfg.global, cfg.icp, cfg.fusion);
     registration.Run();
-    WriteTrajectoryOutputs(result.run_dir, registration.Trajectory(), registration.edges(), &m);
+    WriteTrajectoryOutputs(out, registration.Trajectory(), registration.edges(), &m);
     if (stop_after("registration")) {
-      Evaluate(session, registration.Trajectory(), registration.edges(), cfg, log, result.run_dir, &m);
+      Evaluate(session, registration.Trajectory(), registration.edges(), cfg, log, out, &m);
       return finish_ok();
     }
+    stage = "loop_closure";
     LoopClosureStage loop_closure(&ctx, session, features, clouds, registration, cfg.loop_closure, cfg.vocabulary,
                                   cfg.registration, cfg.matching, cfg.ransac, cfg.global, cfg.icp);
     loop_closure.Run();
-    WriteLoopOutputs(result.run_dir, loop_closure, &m);
+    WriteLoopOutputs(out, loop_closure, &m);
     if (stop_after("vocabulary") || stop_after("loop_closure")) {
-      Evaluate(session, registration.Trajectory(), registration.edges(), cfg, log, result.run_dir, &m);
+      Evaluate(session, registration.Trajectory(), registration.edges(), cfg, log, out, &m);
       return finish_ok();
     }
+    stage = "optimisation";
     OptimisationStage optimisation(&ctx, registration, loop_closure, cfg.optimisation);
     optimisation.Run();
-    WriteGraphOutputs(result.run_dir, optimisation, &m);
+    WriteGraphOutputs(out, optimisation, &m);
     EvaluateOdometry(session, registration.Trajectory(), cfg, &m);
-    Evaluate(session, optimisation.Trajectory(), registration.edges(), cfg, log, result.run_dir, &m);
+    Evaluate(session, optimisation.Trajectory(), registration.edges(), cfg, log, out, &m);
     if (stop_after("optimisation")) return finish_ok();
+    stage = "export";
     std::map<size_t, StampedPose> poses;
     const std::vector<StampedPose> final_trajectory = optimisation.Trajectory();
     for (size_t k = 0; k < final_trajectory.size(); ++k) poses[registration.frames()[k]] = final_trajectory[k];
     ExportStage exporter(&ctx, decode, depth_filter, poses, cfg.exporting);
-    exporter.Run(result.run_dir);
+    exporter.Run(out);
     for (const auto& item : exporter.outputs().items()) m["outputs"][item.key()] = item.value();
     return finish_ok();
   } catch (const Error& e) {
-    m["error"] = {{"message", e.what()}, {"exit_code", static_cast<int>(e.code())}};
-    finish("failed");
+    fail(e.what(), static_cast<int>(e.code()));
+    throw;
+  } catch (const std::exception& e) {
+    fail(std::string("internal error: ") + e.what(), static_cast<int>(ExitCode::kInternal));
     throw;
   }
 }

@@ -33,9 +33,11 @@ struct RunResult {
   nlohmann::json manifest;        // what run.json holds
 };
 
-// Runs the pipeline and writes runs/<name>/run.json and the outputs. When a stage fails it writes
-// runs/<name>/run.failed.json (status "failed" and the error) instead, leaving the last successful
-// run's files untouched, and rethrows the error. Throws UsageError for unknown stage names in until/force.
+// Runs the pipeline, writing run.json and the outputs into a staging folder that is published as
+// runs/<name> only when the run succeeds (pipeline/run/run_folder.h). When a stage fails, the staging
+// folder becomes runs/<name>.failed (run.failed.json: status "failed", the error and the stage, beside
+// what was produced), the last complete run's folder is left untouched, and the error is rethrown.
+// Throws UsageError for unknown stage names in until/force and for a bad run name.
 RunResult RunPipeline(const RunRequest& request, const PipelineConfig& config, const ConfigLoader& loader,
                       Logger* log);
 

@@ -12,3 +12,4 @@ recon_add_test(e2e_loop_closure_test SOURCES loop_closure_test.cc DEPS recon_e2e
 recon_add_test(e2e_export_test SOURCES export_test.cc DEPS recon_e2e_support recon_synth)
 recon_add_test(e2e_batch_test SOURCES batch_test.cc DEPS recon_e2e_support)
 recon_add_test(e2e_imu_fusion_test SOURCES imu_fusion_test.cc DEPS recon_e2e_support recon_core fmt::fmt)
+recon_add_test(e2e_run_folder_test SOURCES run_folder_test.cc DEPS recon_e2e_support)

@@ -18,7 +18,7 @@ class BadInputTest : public ::testing::Test {
     const CommandResult good = Run({});
     ASSERT_EQ(good.exit_code, 0) << good.err;
     cache_before_ = TreeDigest(work() / "cache");
-    run_before_ = ReadFileOrDie(work() / "runs" / "desk" / "run.json");
+    run_before_ = TreeDigest(work() / "runs" / "desk");
   }
 
   std::filesystem::path work() const { return root_.path() / "work"; }
@@ -39,7 +39,7 @@ class BadInputTest : public ::testing::Test {
     EXPECT_EQ(lines[0].rfind("recon: error: ", 0), 0u) << lines[0];
     for (const std::string& n : needles) EXPECT_NE(lines[0].find(n), std::string::npos) << "'" << n << "' in " << lines[0];
     EXPECT_EQ(TreeDigest(work() / "cache"), cache_before_) << "cache entries changed";
-    EXPECT_EQ(ReadFileOrDie(work() / "runs" / "desk" / "run.json"), run_before_) << "last run's manifest changed";
+    EXPECT_EQ(TreeDigest(work() / "runs" / "desk"), run_before_) << "the last run's folder changed";
   }
 
   // Line `n` (1-based) of a list file is replaced by `text`.
@@ -54,7 +54,7 @@ class BadInputTest : public ::testing::Test {
   TempDir root_{"recon-bad"};
   std::filesystem::path session_;
   std::map<std::string, std::string> cache_before_;
-  std::string run_before_;
+  std::map<std::string, std::string> run_before_;
 };
 
 TEST_F(BadInputTest, MissingRgbList) {
