@@ -28,9 +28,12 @@ Action AddBatchCommand(CLI::App* app, Logger* log) {
   app->add_flag("-q,--quiet", a->quiet, "only warnings (failed sessions) and errors");
   app->add_flag("-v,--verbose", a->verbose, "debug output");
   app->footer(
-      "A folder is a session when it holds rgb.txt or depth.txt, or depth/ beside color/ (colour/, image/). Each run "
-      "goes to WORK/runs/<path under ROOT, '/' as '__'>, its output to WORK/batch/logs/<run>.log; the summary to "
-      "WORK/batch/summary.csv, summary.json and index.html.\n"
+      "A folder is a session when it holds rgb.txt or depth.txt, or depth/ beside color/ (colour/, image/); a "
+      "first-level folder that is not one may group sessions one level below. Every other folder is reported as "
+      "skipped, with what was expected and what was found, at the start and in the summary (status 'skipped', no "
+      "effect on the exit code); hidden folders and the work directory are left out silently. Each run goes to "
+      "WORK/runs/<path under ROOT as written (symlinks not resolved), '/' as '__'>, its output to "
+      "WORK/batch/logs/<run>.log; the summary to WORK/batch/summary.csv, summary.json and index.html.\n"
       "Exit codes: 0 every session succeeded; otherwise the exit code of the first failed session in the summary's "
       "order (2 config, 3 bad input, 4 I/O, 1 internal error or crash); 2 bad flags or config (before any session "
       "runs); 3 ROOT missing or holding no session.");

@@ -10,13 +10,13 @@
 #include <cerrno>
 #include <chrono>
 #include <cstring>
-#include <set>
 #include <thread>
 
 #include "pipeline/core/error.h"
 #include "pipeline/core/fs.h"
 #include "pipeline/run/context.h"
 #include "pipeline/run/pipeline_config.h"
+#include "pipeline/run/run_folder.h"
 
 extern char** environ;  // the process environment, passed on to the children
 
@@ -73,6 +73,15 @@ bool ReadRunOutcome(const fs::path& run_dir, SessionResult* r) {
   return true;
 }
 
+// A failed session's record, relative to WORK/batch/ (WORK/runs/NAME.failed/run.failed.json), or ""
+// when the session did not fail or failed before its run began (e.g. its folder could not be read).
+std::string FailedManifest(const BatchSummary& summary, const SessionResult& r) {
+  if (r.status != "failed") return "";
+  const std::string rel = "runs/" + r.session.run_name + kFailedRunSuffix + "/" + kFailedManifestName;
+  std::error_code ec;
+  return fs::is_regular_file(summary.work / rel, ec) ? "../" + rel : "";
+}
+
 std::string CsvField(const std::string& s) {
   if (s.find_first_of(",\"\n\r") == std::string::npos) return s;
   std::string out = "\"";
@@ -82,32 +91,8 @@ std::string CsvField(const std::string& s) {
 
 std::string HtmlEscape(const std::string& s) {
   std::string out;
-  for (char c : s) {
-    if (c == '&')
-      out += "&amp;";
-    else if (c == '<')
-      out += "&lt;";
-    else if (c == '>')
-      out += "&gt;";
-    else if (c == '"')
-      out += "&quot;";
-    else
-      out += c;
-  }
-  return out;
-}
-
-bool IsHidden(const fs::path& p) { return p.filename().string().rfind('.', 0) == 0; }
-
-std::vector<fs::path> SubFolders(const fs::path& dir, const fs::path& skip) {
-  std::vector<fs::path> out;
-  std::error_code ec;
-  for (const auto& e : fs::directory_iterator(dir, ec)) {
-    if (!e.is_directory(ec) || IsHidden(e.path())) continue;
-    if (!skip.empty() && fs::weakly_canonical(e.path(), ec) == skip) continue;
-    out.push_back(e.path());
-  }
-  std::sort(out.begin(), out.end());
+  for (char c : s)
+    out += c == '&' ? "&amp;" : c == '<' ? "&lt;" : c == '>' ? "&gt;" : c == '"' ? "&quot;" : std::string(1, c);
   return out;
 }
 
@@ -117,43 +102,6 @@ void BatchOptions::Check() const {
   if (jobs < 1) throw UsageError(fmt::format("batch: --jobs must be at least 1 (got {})", jobs));
   if (threads < 0) throw UsageError(fmt::format("batch: --threads must be >= 0 (got {})", threads));
   if (executable.empty()) throw UsageError("batch: no recon executable to run the sessions with");
-}
-
-bool LooksLikeSession(const fs::path& dir) {
-  std::error_code ec;
-  auto file = [&](const char* n) { return fs::is_regular_file(dir / n, ec); };
-  auto folder = [&](const char* n) { return fs::is_directory(dir / n, ec); };
-  return file("rgb.txt") || file("depth.txt") ||
-         (folder("depth") && (folder("color") || folder("colour") || folder("image")));
-}
-
-std::vector<BatchSession> FindSessions(const fs::path& root, const fs::path& skip) {
-  std::error_code ec;
-  if (!fs::is_directory(root, ec)) throw InputError(root.string() + ": batch root folder does not exist");
-  const fs::path skip_canonical = skip.empty() ? fs::path() : fs::weakly_canonical(skip, ec);
-  std::vector<fs::path> found;
-  for (const fs::path& d : SubFolders(root, skip_canonical)) {
-    if (LooksLikeSession(d)) {
-      found.push_back(d);
-      continue;
-    }
-    for (const fs::path& e : SubFolders(d, skip_canonical))
-      if (LooksLikeSession(e)) found.push_back(e);
-  }
-  std::vector<BatchSession> out;
-  std::set<std::string> names;
-  for (const fs::path& p : found) {
-    BatchSession s;
-    s.path = p;
-    s.relative = fs::relative(p, root, ec).generic_string();
-    std::string name = s.relative;
-    for (size_t pos = 0; (pos = name.find('/', pos)) != std::string::npos; pos += 2) name.replace(pos, 1, "__");
-    s.run_name = name;
-    for (int k = 2; names.count(s.run_name); ++k) s.run_name = fmt::format("{}~{}", name, k);
-    names.insert(s.run_name);
-    out.push_back(s);
-  }
-  return out;
 }
 
 int BatchExitCode(const std::vector<SessionResult>& results) {
@@ -169,12 +117,19 @@ BatchSummary RunBatch(const BatchOptions& options, Logger* log) {
   BatchSummary summary;
   summary.root = fs::absolute(options.root).lexically_normal();
   summary.work = fs::absolute(options.work).lexically_normal();
-  const std::vector<BatchSession> sessions = FindSessions(summary.root, summary.work);
+  FoundSessions found = FindSessions(summary.root, summary.work);
+  summary.skipped = std::move(found.skipped);
+  const std::vector<BatchSession>& sessions = found.sessions;
+  // First, so that a count short of what the user put under ROOT is explained before the runs scroll
+  // by; not when ROOT is itself a session (its rgb/ and depth/ are no news: the error says what to do).
+  const bool root_is_session = sessions.empty() && LooksLikeSession(summary.root);
+  for (const SkippedFolder& f : summary.skipped)
+    if (!root_is_session) log->Warn("batch: skipping {}: {}", f.relative, f.reason);
   if (sessions.empty())
     throw InputError(fmt::format(
         "{}: no session folders one or two levels below (expected rgb.txt + depth.txt, or "
         "color/ + depth/){}",
-        summary.root.string(), LooksLikeSession(summary.root) ? "; it is itself a session: use recon run" : ""));
+        summary.root.string(), root_is_session ? "; it is itself a session: use recon run" : ""));
   const int jobs = std::min<int>(options.jobs, static_cast<int>(sessions.size()));
   const int total_threads =
       options.threads > 0 ? options.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
@@ -188,8 +143,10 @@ BatchSummary RunBatch(const BatchOptions& options, Logger* log) {
   }
   CreateDirectories(summary.work / "batch" / "logs");
   WriteBatchSummary(summary);
-  log->Info("batch: {} session(s) under {}; {} at a time, {} thread(s) each; work directory {}", sessions.size(),
-            summary.root.string(), jobs, summary.threads_per_job, summary.work.string());
+  log->Info("batch: {} session(s) under {}{}; {} at a time, {} thread(s) each; work directory {}", sessions.size(),
+            summary.root.string(),
+            summary.skipped.empty() ? "" : fmt::format(" ({} folder(s) skipped, see above)", summary.skipped.size()),
+            jobs, summary.threads_per_job, summary.work.string());
 
   struct Child {
     size_t index;
@@ -302,6 +259,9 @@ std::string BatchSummaryCsv(const BatchSummary& summary) {
                        r.exit_code >= 0 ? std::to_string(r.exit_code) : "",
                        r.ate_rmse_m ? fmt::format("{:.6f}", *r.ate_rmse_m) : "", r.seconds, CsvField(r.error),
                        CsvField(r.session.path.string()));
+  for (const SkippedFolder& f : summary.skipped)
+    out += fmt::format("{},,,skipped,,,,{},{}\n", CsvField(f.relative), CsvField(f.reason),
+                       CsvField((summary.root / f.relative).string()));
   return out;
 }
 
@@ -321,8 +281,11 @@ nlohmann::json BatchSummaryJson(const BatchSummary& summary) {
                         {"ate_rmse_m", r.ate_rmse_m ? nlohmann::json(*r.ate_rmse_m) : nlohmann::json()},
                         {"seconds", r.seconds},
                         {"log", "logs/" + r.session.run_name + ".log"},
-                        {"run_json", r.status == "ok" ? "../runs/" + r.session.run_name + "/run.json" : ""}});
+                        {"run_json", r.status == "ok" ? "../runs/" + r.session.run_name + "/run.json" : ""},
+                        {"failed_json", FailedManifest(summary, r)}});
   }
+  nlohmann::json skipped = nlohmann::json::array();
+  for (const SkippedFolder& f : summary.skipped) skipped.push_back({{"path", f.relative}, {"reason", f.reason}});
   return {{"root", summary.root.string()},
           {"work", summary.work.string()},
           {"jobs", summary.jobs},
@@ -331,6 +294,7 @@ nlohmann::json BatchSummaryJson(const BatchSummary& summary) {
           {"sessions", sessions},
           {"ok", ok},
           {"failed", failed},
+          {"skipped", skipped},
           {"exit_code", BatchExitCode(summary.results)}};
 }
 
@@ -340,7 +304,8 @@ std::string BatchIndexHtml(const BatchSummary& summary) {
       "body { font: 14px/1.45 system-ui, sans-serif; margin: 2em auto; max-width: 1100px; color: #222; }\n"
       "table { border-collapse: collapse; width: 100%; } th, td { border-bottom: 1px solid #ddd; padding: .25em .6em;"
       " text-align: left; } th { background: #f4f4f4; } td.num { text-align: right; }\n"
-      ".ok { color: #205020; } .failed { color: #a02800; font-weight: bold; }\n</style></head><body>\n";
+      ".ok { color: #205020; } .failed { color: #a02800; font-weight: bold; } .skipped { color: #806000; }\n"
+      "</style></head><body>\n";
   h += fmt::format("<h1>recon batch</h1>\n<p>{} &middot; work directory <code>{}</code> &middot; {:.1f} s</p>\n",
                    HtmlEscape(summary.root.string()), HtmlEscape(summary.work.string()), summary.seconds);
   h += "<table><tr><th>session</th><th>status</th><th>frames</th><th>ATE RMSE (m)</th><th>seconds</th>"
@@ -352,6 +317,8 @@ std::string BatchIndexHtml(const BatchSummary& summary) {
       links += fmt::format("<a href=\"../runs/{}/report.html\">report</a> ", HtmlEscape(r.session.run_name));
     if (r.status == "ok")
       links += fmt::format("<a href=\"../runs/{}/run.json\">run.json</a> ", HtmlEscape(r.session.run_name));
+    if (const std::string failed = FailedManifest(summary, r); !failed.empty())
+      links += fmt::format("<a href=\"{}\">run.failed.json</a> ", HtmlEscape(failed));
     links += fmt::format("<a href=\"logs/{}.log\">log</a>", HtmlEscape(r.session.run_name));
     h += fmt::format(
         "<tr><td>{}</td><td class=\"{}\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td>"
@@ -360,6 +327,10 @@ std::string BatchIndexHtml(const BatchSummary& summary) {
         r.frames ? std::to_string(*r.frames) : "", r.ate_rmse_m ? fmt::format("{:.4f}", *r.ate_rmse_m) : "", r.seconds,
         r.exit_code >= 0 ? std::to_string(r.exit_code) : "", links, HtmlEscape(r.error));
   }
+  for (const SkippedFolder& f : summary.skipped)
+    h += fmt::format("<tr><td>{}</td><td class=\"skipped\">skipped</td><td></td><td></td><td></td><td></td><td></td>"
+                     "<td>{}</td></tr>\n",
+                     HtmlEscape(f.relative), HtmlEscape(f.reason));
   return h + "</table>\n</body></html>\n";
 }
 

@@ -1,7 +1,8 @@
 // `recon batch ROOT`: every session folder under ROOT run with one shared cache, N at a time. Each
 // session runs as a child process (`recon run`), so that a crash in one cannot take the batch
 // down; the batch goes on past a failing session and writes a summary of all of them:
-//   WORK/batch/summary.csv, summary.json   session, frames, status + error line, exit code, ATE, seconds
+//   WORK/batch/summary.csv, summary.json   session, frames, status + error line, exit code, ATE, seconds;
+//                                          and the folders under ROOT not run, with the reason
 //   WORK/batch/index.html                  links to each run's report.html (if present) and run.json
 //   WORK/batch/logs/<run>.log              each child's output
 // The summary is rewritten (atomically) after every session, so a batch stopped midway leaves one.
@@ -33,19 +34,35 @@ struct BatchOptions {
 
 // A session found under the root.
 struct BatchSession {
-  std::filesystem::path path;  // the session folder
-  std::string relative;        // its path relative to the root ("fr1/desk")
-  std::string run_name;        // WORK/runs/<run_name>: `relative` with '/' as "__"
+  std::filesystem::path path;  // the session folder, under the root as written (symlinks not resolved)
+  std::string relative;        // its path relative to the root ("fr1/desk"), from the folder names as written
+  std::string run_name;        // WORK/runs/<run_name>: `relative` with '/' as "__" (then "~2", "~3" if taken)
+};
+
+// A folder under the root that is not run, so that the user learns why instead of a count that
+// silently falls short of what they put there.
+struct SkippedFolder {
+  std::string relative;  // path relative to the root, as written
+  std::string reason;    // what was expected and, where cheap to tell, what was found
+};
+
+// What FindSessions found.
+struct FoundSessions {
+  std::vector<BatchSession> sessions;  // sorted by relative path
+  std::vector<SkippedFolder> skipped;  // sorted by relative path
 };
 
 // True when `dir` looks like a session: rgb.txt or depth.txt (TUM / ICL-NUIM layout), or depth/
 // beside color/, colour/ or image/ (Open3D / Redwood). A folder with only part of a layout counts,
-// so that `recon run` reports what is missing instead of the batch skipping it silently.
+// so that `recon run` reports what is missing instead of the batch skipping it.
 bool LooksLikeSession(const std::filesystem::path& dir);
 
-// Sessions one or two levels below `root` (not descending into a session, skipping hidden folders
-// and `skip`), sorted by relative path. Throws InputError when `root` is not a folder.
-std::vector<BatchSession> FindSessions(const std::filesystem::path& root, const std::filesystem::path& skip = {});
+// Sessions one or two levels below `root`, not descending into a session; hidden folders and
+// `skip` (the work directory) are left out silently. Skipped: each first-level folder that is not
+// a session and holds none one level down, and each non-session subfolder of a first-level folder
+// that does (a grouping folder, itself not reported); unreadable folders with the OS error.
+// Throws InputError when `root` is not a folder or cannot be read.
+FoundSessions FindSessions(const std::filesystem::path& root, const std::filesystem::path& skip = {});
 
 // The outcome of one session.
 struct SessionResult {
@@ -66,6 +83,7 @@ struct BatchSummary {
   int jobs = 1;
   int threads_per_job = 1;
   std::vector<SessionResult> results;  // in FindSessions order
+  std::vector<SkippedFolder> skipped;  // folders under the root not run (no effect on exit_code)
   double seconds = 0;
   int exit_code = 0;  // BatchExitCode(results)
 };
@@ -75,7 +93,8 @@ struct BatchSummary {
 int BatchExitCode(const std::vector<SessionResult>& results);
 
 // Runs the batch (the config is validated first: a bad --config/--set fails before any session
-// runs, with ConfigError). Progress goes to `log`. Throws InputError when the root holds no session.
+// runs, with ConfigError). Progress goes to `log`, starting with a warning per skipped folder.
+// Throws InputError when the root holds no session.
 BatchSummary RunBatch(const BatchOptions& options, Logger* log);
 
 // The summary formats, and writing all three (plus nothing else) to WORK/batch/. Throws IoError.

@@ -117,6 +117,13 @@ Layout DetectLayout(const fs::path& dir, const SessionYaml& yaml) {
   return layout;
 }
 
+// The name of the folder `dir` resolves to (symlinks followed), or "" when it cannot be resolved.
+std::string ResolvedName(const fs::path& dir) {
+  std::error_code ec;
+  const fs::path resolved = fs::canonical(dir, ec);
+  return ec ? std::string() : resolved.filename().string();
+}
+
 void ResolveIntrinsics(const fs::path& dir, const DecodeOptions& opts, const SessionYaml& yaml,
                        const std::optional<Intrinsics>& from_json, SessionInfo* s) {
   const std::string folder = s->name;
@@ -138,6 +145,13 @@ void ResolveIntrinsics(const fs::path& dir, const DecodeOptions& opts, const Ses
     s->intrinsics = p->intrinsics;
     preset_scale = p->depth_scale;
     s->intrinsics_source = fmt::format("preset {} (from the folder name '{}')", p->name, folder);
+  } else if (const auto q = PresetFromFolderName(ResolvedName(dir))) {
+    // A session reached through a symlink ("desk" -> .../rgbd_dataset_freiburg1_desk): the folder the
+    // data is in names the sensor.
+    s->intrinsics = q->intrinsics;
+    preset_scale = q->depth_scale;
+    s->intrinsics_source = fmt::format("preset {} (from the folder name '{}', which '{}' links to)", q->name,
+                                       ResolvedName(dir), folder);
   } else {
     throw InputError(dir.string() +
                      ": no camera intrinsics: add a session.yaml with a camera: section, or set decode.sensor "

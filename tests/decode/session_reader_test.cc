@@ -87,6 +87,22 @@ TEST(SessionReaderTest, SessionYamlBeatsTheFolderNameAndASensorPresetBeatsBoth) 
   EXPECT_EQ(ReadSession(s, o).depth_scale, 2000);
 }
 
+// A session reached through a symlink named otherwise (as `recon batch` runs them, names as written):
+// the folder the link resolves to still names the sensor; the link's own name comes first.
+TEST(SessionReaderTest, ThePresetFollowsASymlinkToTheSessionFolder) {
+  test::TempDir dir;
+  const fs::path s = dir / "data" / "rgbd_dataset_freiburg2_xyz";
+  Write(s / "rgb.txt", "1 rgb/a.png\n");
+  Write(s / "depth.txt", "1 depth/a.png\n");
+  fs::create_directory_symlink(s, dir / "my_link");
+  const SessionInfo info = ReadSession(dir / "my_link", DecodeOptions());
+  EXPECT_EQ(info.name, "my_link");
+  EXPECT_EQ(info.intrinsics.fx, 520.9);
+  EXPECT_NE(info.intrinsics_source.find("which 'my_link' links to"), std::string::npos) << info.intrinsics_source;
+  fs::create_directory_symlink(s, dir / "freiburg1_link");
+  EXPECT_EQ(ReadSession(dir / "freiburg1_link", DecodeOptions()).intrinsics.fx, 517.3);
+}
+
 TEST(SessionReaderTest, NoIntrinsicsIsAnError) {
   test::TempDir dir;
   const fs::path s = dir / "my_capture";
