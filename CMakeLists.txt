@@ -72,6 +72,32 @@ function(recon_add_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endfunction()
 
+# Tests on the real data beside the checkout (../shared: fr3/teddy, the independent evaluator
+# trajeval.py). A clone on its own has no ../shared: those tests are then not registered at all, and
+# the rest of the suite needs nothing outside the repository. Registered ones carry the CTest label
+# "shared" (`ctest -L shared`); .ci/run requires that they were registered and ran.
+set(RECON_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" CACHE PATH "shared data beside the checkout (data/, tools/)")
+get_filename_component(RECON_SHARED_DIR_ABSOLUTE "${RECON_SHARED_DIR}" ABSOLUTE)
+if(EXISTS "${RECON_SHARED_DIR_ABSOLUTE}/data/rgbd_dataset_freiburg3_teddy_200frames/rgb.txt" AND
+   EXISTS "${RECON_SHARED_DIR_ABSOLUTE}/tools/trajeval.py")
+  set(RECON_HAVE_SHARED ON)
+else()
+  set(RECON_HAVE_SHARED OFF)
+endif()
+
+# recon_add_shared_test(NAME SOURCES ... DEPS ...): a GoogleTest executable of tests that read
+# ../shared, built and registered (label "shared") only when it is there.
+function(recon_add_shared_test name)
+  if(NOT RECON_HAVE_SHARED)
+    return()
+  endif()
+  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_compile_options(${name} PRIVATE ${RECON_WARNINGS})
+  target_link_libraries(${name} PRIVATE ${ARG_DEPS} recon_test_support GTest::gtest_main)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS shared)
+endfunction()
+
 add_subdirectory(pipeline)
 add_subdirectory(stages)
 add_subdirectory(pipeline/cli)
@@ -80,5 +106,6 @@ if(RECON_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   include(GoogleTest)
+  message(STATUS "recon: tests on ../shared (label shared): ${RECON_HAVE_SHARED} (${RECON_SHARED_DIR_ABSOLUTE})")
   add_subdirectory(tests)
 endif()

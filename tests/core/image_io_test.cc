@@ -12,43 +12,21 @@
 #include <vector>
 
 #include "pipeline/core/fs.h"
+#include "tests/core/decode_compare.h"
 #include "tests/support/test_support.h"
 
 namespace recon {
 namespace {
 
-// DecodeImage (libpng / libjpeg-turbo) must give exactly what OpenCV's imdecode gives with
-// IMREAD_UNCHANGED, which is what the decode stage used before.
-void ExpectSameAsOpenCv(const std::string& bytes, const std::string& what) {
-  const cv::Mat theirs =
-      cv::imdecode(cv::Mat(1, static_cast<int>(bytes.size()), CV_8UC1, const_cast<char*>(bytes.data())),
-                   cv::IMREAD_UNCHANGED);
-  ASSERT_FALSE(theirs.empty()) << what;
-  const cv::Mat ours = DecodeImage(bytes);
-  ASSERT_EQ(ours.type(), theirs.type()) << what;
-  ASSERT_EQ(ours.size(), theirs.size()) << what;
-  EXPECT_EQ(cv::norm(ours, theirs, cv::NORM_INF), 0.0) << what;
-}
+using test::ExpectSameAsOpenCv;
 
 TEST(ImageIoTest, DecodesTheTumImagesExactlyAsOpenCv) {
-  size_t png = 0, jpeg = 0;
-  for (const char* session : {"rgbd_dataset_freiburg1_desk_9frames", "rgbd_dataset_freiburg3_cabinet_keyframes",
-                              "rgbd_dataset_freiburg3_teddy_200frames"}) {
-    for (const char* folder : {"rgb", "depth"}) {
-      const std::filesystem::path dir = test::SharedDataDir() / session / folder;
-      ASSERT_TRUE(std::filesystem::is_directory(dir)) << dir;
-      std::vector<std::filesystem::path> files;
-      for (const auto& e : std::filesystem::directory_iterator(dir)) files.push_back(e.path());
-      std::sort(files.begin(), files.end());
-      for (size_t i = 0; i < files.size(); i += 7) {  // every 7th: all kinds, a few seconds in all
-        const std::string bytes = test::ReadFileOrDie(files[i]);
-        (files[i].extension() == ".png" ? png : jpeg) += 1;
-        ExpectSameAsOpenCv(bytes, files[i].string());
-      }
-    }
-  }
-  EXPECT_GT(png, 50u);
-  EXPECT_GT(jpeg, 5u);  // fr3/cabinet's colour
+  const test::DecodedCounts n = test::ExpectSessionImagesSameAsOpenCv(
+      {test::SampleDataDir() / "rgbd_dataset_freiburg1_desk_9frames",
+       test::SampleDataDir() / "rgbd_dataset_freiburg3_cabinet_keyframes"},
+      1);
+  EXPECT_GE(n.png, 9u + 9u + 58u);  // desk's colour and depth, cabinet's depth: every file
+  EXPECT_GE(n.jpeg, 58u);           // fr3/cabinet's colour
 }
 
 TEST(ImageIoTest, DecodesEveryPngLayoutAndJpegExactlyAsOpenCv) {

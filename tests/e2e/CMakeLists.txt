@@ -1,4 +1,4 @@
-add_library(recon_e2e_support STATIC e2e_support.cc)
+add_library(recon_e2e_support STATIC e2e_support.cc tum_modes.cc)
 target_link_libraries(recon_e2e_support PUBLIC recon_test_support recon_core nlohmann_json::nlohmann_json GTest::gtest)
 
 recon_add_test(e2e_cache_test SOURCES cache_behaviour_test.cc DEPS recon_e2e_support)
@@ -13,3 +13,4 @@ recon_add_test(e2e_export_test SOURCES export_test.cc DEPS recon_e2e_support rec
 recon_add_test(e2e_batch_test SOURCES batch_test.cc DEPS recon_e2e_support)
 recon_add_test(e2e_imu_fusion_test SOURCES imu_fusion_test.cc DEPS recon_e2e_support recon_core fmt::fmt)
 recon_add_test(e2e_run_folder_test SOURCES run_folder_test.cc DEPS recon_e2e_support)
+recon_add_shared_test(e2e_shared_test SOURCES shared_data_test.cc DEPS recon_e2e_support recon_core)

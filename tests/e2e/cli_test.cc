@@ -1,4 +1,5 @@
-// The recon command line: help, version, eval against the independent evaluator, inspect.
+// The recon command line: help, version, eval errors, inspect (eval against the independent
+// evaluator is in shared_data_test.cc).
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -24,48 +25,6 @@ TEST(CliTest, VersionAndHelpOnEverySubcommand) {
   for (const char* flag : {"--config", "--work", "--set", "--until", "--force", "--threads", "--name"})
     EXPECT_NE(run_help.out.find(flag), std::string::npos) << flag;
   EXPECT_EQ(Recon({}).exit_code, 2) << "no subcommand is a usage error";
-}
-
-TEST(CliTest, EvalAgreesWithTheIndependentEvaluator) {
-  TempDir dir;
-  // Ground truth: the real fr1/desk trajectory; estimate: every third pose, rigidly moved, with
-  // noise and a little time jitter.
-  const auto gt = ReadTumTrajectory(DeskSession() / "groundtruth.txt");
-  std::mt19937 rng(7);
-  std::normal_distribution<double> noise(0.0, 0.01);
-  std::uniform_real_distribution<double> jitter(-0.004, 0.004);
-  Eigen::Isometry3d offset = Eigen::Isometry3d::Identity();
-  offset.linear() = Eigen::AngleAxisd(0.3, Eigen::Vector3d(0.2, 1, 0.1).normalized()).toRotationMatrix();
-  offset.translation() = Eigen::Vector3d(0.5, -1, 2);
-  std::vector<StampedPose> est;
-  for (size_t i = 0; i < gt.size(); i += 3) {
-    StampedPose p = gt[i];
-    p.t += jitter(rng);
-    p.world_from_cam = offset * p.world_from_cam;
-    p.world_from_cam.translation() += Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
-    p.world_from_cam.rotate(Eigen::AngleAxisd(noise(rng), Eigen::Vector3d::UnitZ()));
-    est.push_back(p);
-  }
-  std::ofstream(dir / "est.txt") << FormatTumTrajectory(est);
-  const std::string gt_file = (DeskSession() / "groundtruth.txt").string();
-  const std::string trajeval = (SourceDir().parent_path() / "shared" / "tools" / "trajeval.py").string();
-  for (const std::vector<std::string>& extra : {std::vector<std::string>{}, {"--sim3"}, {"--rpe-delta", "0.5"}}) {
-    std::vector<std::string> ours = {"eval", gt_file, (dir / "est.txt").string(), "--json"};
-    std::vector<std::string> ref = {"/usr/bin/python3", trajeval, gt_file, (dir / "est.txt").string(), "--json"};
-    ours.insert(ours.end(), extra.begin(), extra.end());
-    ref.insert(ref.end(), extra.begin(), extra.end());
-    const CommandResult a = Recon(ours);
-    const CommandResult b = RunCommand(ref);
-    ASSERT_EQ(a.exit_code, 0) << a.err;
-    ASSERT_EQ(b.exit_code, 0) << b.err;
-    const auto ja = nlohmann::json::parse(a.out), jb = nlohmann::json::parse(b.out);
-    EXPECT_EQ(ja["associated"], jb["associated"]);
-    EXPECT_NEAR(ja["scale"].get<double>(), jb["scale"].get<double>(), 1e-9);
-    for (const char* group : {"ate_m", "rpe_trans_m", "rpe_rot_deg"})
-      for (const char* stat : {"rmse", "mean", "median", "std", "min", "max"})
-        EXPECT_NEAR(ja[group][stat].get<double>(), jb[group][stat].get<double>(), 1e-6) << group << "." << stat;
-    EXPECT_GT(ja["ate_m"]["rmse"].get<double>(), 0.005) << "the perturbation must show";
-  }
 }
 
 TEST(CliTest, EvalErrorsNameTheFile) {

@@ -16,6 +16,7 @@
 #include "pipeline/core/fs.h"
 #include "pipeline/core/trajectory_io.h"
 #include "tests/e2e/e2e_support.h"
+#include "tests/e2e/tum_modes.h"
 
 namespace recon::test {
 namespace {
@@ -252,30 +253,8 @@ TEST(ImuFusionTest, CatastrophicFailureRateOverRandomSessions) {
 // 0.0225 and 3D 0.0199); on cabinet, where 2D fails on most pairs and only 6 pairs agree (too few to
 // calibrate the 2D covariance), combined trails 3D alone by 0.5 mm (0.0135 against 0.0130), so the
 // bound is not "no worse".
-TEST(ImuFusionTest, TumTwoDThreeDAndFused) {
-  constexpr double kTolerance = 0.002;  // m
-  for (const auto& session : {SharedDataDir() / "rgbd_dataset_freiburg3_teddy_200frames",
-                              SourceDir() / "sample_data" / "rgbd_dataset_freiburg3_cabinet_keyframes"}) {
-    TempDir dir("recon-imu-tum");
-    const std::string name = session.filename().string();
-    std::map<std::string, double> ate;
-    const std::vector<std::pair<std::string, std::vector<std::string>>> modes = {
-        {"2d", {"registration.mode=2d", "registration.fusion=none"}},
-        {"3d", {"registration.mode=3d", "registration.fusion=none"}},
-        {"combined", {"registration.mode=combined", "registration.fusion=none"}},
-        {"vote", {"registration.mode=combined", "registration.fusion=vote"}}};
-    for (const auto& [mode, sets] : modes) {
-      const RunOutcome r = RunSession(session, dir.path(), mode, sets);
-      ASSERT_TRUE(r.ran) << name << " " << mode << ": " << r.err;
-      ate[mode] = r.ate;
-      RecordProperty(name + "_ate_" + mode, std::to_string(r.ate));
-    }
-    const double best_single = std::min(ate["2d"], ate["3d"]);
-    const double best_fused = std::min(ate["combined"], ate["vote"]);
-    std::printf("%s ATE (optimised): 2d %.4f m, 3d %.4f m, fused: combined %.4f m, 2d/3d vote %.4f m\n",
-                name.c_str(), ate["2d"], ate["3d"], ate["combined"], ate["vote"]);
-    EXPECT_LE(best_fused, best_single + kTolerance) << name;
-  }
+TEST(ImuFusionTest, CabinetTwoDThreeDAndFused) {
+  ExpectFusedNearTheBestSingleMode(SourceDir() / "sample_data" / "rgbd_dataset_freiburg3_cabinet_keyframes");
 }
 
 }  // namespace

@@ -39,21 +39,5 @@ TEST(OdometryTest, DeskRelativePosesWithinOneCentimetreAndOneDegree) {
   EXPECT_LT(run["metrics"]["ate_m"]["rmse"].get<double>(), 0.02);
 }
 
-TEST(OdometryTest, TeddyTwoHundredFramesAteBelowFiveCentimetresWithNoFailedPair) {
-  const auto teddy = SharedDataDir() / "rgbd_dataset_freiburg3_teddy_200frames";
-  TempDir work;
-  const CommandResult r = Recon({"run", teddy.string(), "--work", work.path().string(), "-q", "--name", "teddy"});
-  ASSERT_EQ(r.exit_code, 0) << r.err;
-  const auto run = RunJson(work.path(), "teddy");
-  const auto reg = StageOf(run, "registration");
-  EXPECT_EQ(reg["summary"]["consecutive_failed"], 0) << reg["failures"].dump();
-  EXPECT_EQ(reg["summary"]["broken"], 0);
-  ASSERT_TRUE(run.contains("metrics"));
-  const double ate = run["metrics"]["ate_m"]["rmse"].get<double>();
-  RecordProperty("ate_rmse_m", std::to_string(ate));
-  EXPECT_LE(ate, 0.05);
-  EXPECT_GE(run["metrics"]["associated"].get<int>(), 185);  // 193 frame pairs, the first 4 before the GT starts
-}
-
 }  // namespace
 }  // namespace recon::test

@@ -1,2 +1,5 @@
-recon_add_test(vocabulary_test SOURCES vocabulary_test.cc
+recon_add_test(vocabulary_test SOURCES vocabulary_test.cc vocabulary_scenes.cc
+  DEPS stage_loop_closure_core stage_features_core opencv_imgcodecs)
+# The vocabulary trained on fr3/teddy (label shared: only with ../shared).
+recon_add_shared_test(vocabulary_shared_test SOURCES vocabulary_teddy_test.cc vocabulary_scenes.cc
   DEPS stage_loop_closure_core stage_features_core opencv_imgcodecs)

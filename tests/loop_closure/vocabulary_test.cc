@@ -1,35 +1,25 @@
 // The vocabulary tree and the BoW database: options, determinism, the blob and its rejection of bad
 // bytes, quantisation, the L1 score, the inverted file; place recognition on the TUM fr3/cabinet
-// keyframes (a loop: keyframes 53-57 come back within 0.5 m and 11 deg of keyframe 0, groundtruth.txt)
-// with a vocabulary of the same scene and with one trained on fr3/teddy; timings.
+// keyframes of sample_data (a loop: keyframes 53-57 come back within 0.5 m and 11 deg of keyframe 0,
+// groundtruth.txt) with a vocabulary of the same scene and with one of another scene (fr1/desk).
+// The vocabulary trained on fr3/teddy, and the timings on it, are vocabulary_teddy_test.cc (label shared).
 #include <gtest/gtest.h>
-#include <opencv2/imgcodecs.hpp>
+#include <opencv2/core.hpp>
 
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
-#include <fstream>
 #include <memory>
 #include <random>
-#include <sstream>
 
-#include "stages/features/orb_features.h"
 #include "stages/loop_closure/bow_database.h"
 #include "stages/loop_closure/vocabulary.h"
-#include "tests/support/test_support.h"
+#include "tests/loop_closure/vocabulary_scenes.h"
 
 namespace recon {
 namespace {
 
-int Hamming(const uint8_t* a, const uint8_t* b) {
-  int d = 0;
-  for (int i = 0; i < 32; ++i) d += __builtin_popcount(static_cast<unsigned>(a[i] ^ b[i]));
-  return d;
-}
-
-double Seconds(std::chrono::steady_clock::time_point since) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
-}
+using test::Hamming;
 
 // `images` synthetic images; image i holds `per_image` descriptors drawn around 4 of `clusters` random
 // centres (clusters i % clusters ...), each with `flips` random bits flipped.
@@ -237,145 +227,60 @@ TEST(BowDatabaseTest, QueryRespectsKeepTopKOrderAndScore) {
   EXPECT_EQ(db.Query(vs[2], 2, nullptr).size(), 2u);
 }
 
-// ORB descriptors (default OrbOptions, no depth) of every `stride`-th colour image of associations.txt.
-std::vector<cv::Mat> SceneDescriptors(const std::string& name, int stride) {
-  const auto dir = test::SharedDataDir() / name;
-  std::ifstream list(dir / "associations.txt");
-  std::vector<cv::Mat> out;
-  std::string line, rgb;
-  for (int k = 0; std::getline(list, line);) {
-    if (line.empty() || line[0] == '#' || k++ % stride != 0) continue;
-    double t = 0;
-    std::istringstream(line) >> t >> rgb;
-    const cv::Mat bgr = cv::imread((dir / rgb).string(), cv::IMREAD_COLOR);
-    if (bgr.empty()) return {};
-    out.push_back(ExtractOrb(bgr, cv::Mat(), Intrinsics(), OrbOptions()).descriptors);
-  }
-  return out;
-}
-
-constexpr int kNeighbourhood = 5;  // keyframes within +-5 of the query are not loop candidates
-
-// Mean Hamming distance, bits, from each descriptor to the centre of its word.
-double MeanDistanceToWord(const Vocabulary& v, const std::vector<cv::Mat>& images) {
-  double sum = 0;
-  size_t n = 0;
-  for (const cv::Mat& m : images)
-    for (int r = 0; r < m.rows; ++r, ++n) {
-      const uint8_t* d = m.ptr<uint8_t>(r);
-      sum += Hamming(d, v.WordCentre(v.Quantise(d)));
-    }
-  return n ? sum / static_cast<double>(n) : 0.0;
-}
-
-// The cabinet keyframes' bags of words with `vocabulary`: every keyframe queries a database of
-// all keyframes (it must find itself first, score ~1), then of those outside its neighbourhood.
-// Returns, for each of keyframes 50..57, the rank (1-based) of the first early keyframe (0..5) in
-// its top 3, 0 when none is.
-std::vector<int> CabinetLoops(const Vocabulary& vocabulary, const std::vector<cv::Mat>& cabinet, const char* tag) {
-  std::vector<BowVector> bows;
-  size_t descriptors = 0;
-  const auto start = std::chrono::steady_clock::now();
-  for (const cv::Mat& d : cabinet) bows.push_back(vocabulary.Transform(d)), descriptors += static_cast<size_t>(d.rows);
-  std::printf("[%s] %zu words; Transform %.3f ms per keyframe (%zu descriptors on average)\n", tag, vocabulary.size(),
-              1e3 * Seconds(start) / static_cast<double>(cabinet.size()), descriptors / cabinet.size());
-  BowDatabase db(&vocabulary);
-  for (size_t i = 0; i < bows.size(); ++i) db.Add(static_cast<int>(i), bows[i]);
-  std::vector<int> ranks;
-  for (int i = 0; i < static_cast<int>(bows.size()); ++i) {
-    const auto self = db.Query(bows[i], 2, nullptr);
-    EXPECT_EQ(self.at(0).first, i) << tag;
-    EXPECT_NEAR(self.at(0).second, 1.0, 1e-6) << tag;
-    const auto loop = db.Query(bows[i], 3, [i](int j) { return std::abs(i - j) > kNeighbourhood; });
-    if (i < 50) continue;
-    int rank = 0;
-    std::string line;
-    for (size_t r = 0; r < loop.size(); ++r) {
-      if (rank == 0 && loop[r].first <= 5) rank = static_cast<int>(r) + 1;
-      line += " " + std::to_string(loop[r].first) + " (" + std::to_string(loop[r].second).substr(0, 5) + ")";
-    }
-    std::printf("[%s] keyframe %d -> %s\n", tag, i, line.c_str());
-    ranks.push_back(rank);
-  }
-  return ranks;
-}
-
-// The cabinet keyframes (low texture, JPEG: ~190 ORB features each, 11k in all) and every third
-// frame of teddy (~1000 features each), with a vocabulary trained on teddy.
-class VocabularySceneTest : public ::testing::Test {
+// The cabinet keyframes (low texture, JPEG: ~190 ORB features each, 11k in all) and the nine fr1/desk
+// frames (1000 each; raw images, distortion does not matter to a bag of words), computed once.
+class VocabularySampleTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     scenes_ = std::make_unique<Scenes>();
-    scenes_->cabinet = SceneDescriptors("rgbd_dataset_freiburg3_cabinet_keyframes", 1);
-    scenes_->teddy = SceneDescriptors("rgbd_dataset_freiburg3_teddy_200frames", 3);
-    size_t n = 0;
-    for (const cv::Mat& d : scenes_->teddy) n += static_cast<size_t>(d.rows);
-    const auto start = std::chrono::steady_clock::now();
-    scenes_->teddy_vocabulary = Vocabulary::Train(scenes_->teddy, VocabularyOptions(), 42);
-    std::printf("[teddy vocabulary] training on %zu images, %zu descriptors: %.3f s, %zu words\n",
-                scenes_->teddy.size(), n, Seconds(start), scenes_->teddy_vocabulary.size());
+    scenes_->cabinet = test::SceneDescriptors(test::CabinetDir(), "associations.txt", 1);
+    scenes_->desk = test::SceneDescriptors(test::DeskDir(), "rgb.txt", 1);
   }
   static void TearDownTestSuite() { scenes_.reset(); }
   struct Scenes {
-    std::vector<cv::Mat> cabinet, teddy;
-    Vocabulary teddy_vocabulary;
+    std::vector<cv::Mat> cabinet, desk;
   };
   static std::unique_ptr<Scenes> scenes_;
 };
-std::unique_ptr<VocabularySceneTest::Scenes> VocabularySceneTest::scenes_;
+std::unique_ptr<VocabularySampleTest::Scenes> VocabularySampleTest::scenes_;
 
-TEST_F(VocabularySceneTest, LoopKeyframesRetrieveTheStart) {
+// Keyframes 53-57 are within 0.5 m and 11 deg of keyframe 0 (groundtruth.txt); 50-52 are 20-31 deg off.
+TEST_F(VocabularySampleTest, LoopKeyframesRetrieveTheStart) {
   const std::vector<cv::Mat>& cabinet = scenes_->cabinet;
   ASSERT_EQ(cabinet.size(), 58u);
   const auto start = std::chrono::steady_clock::now();
   const Vocabulary v = Vocabulary::Train(cabinet, VocabularyOptions(), 42);
-  std::printf("[cabinet] training on the 58 keyframes: %.3f s\n", Seconds(start));
-  const double own = MeanDistanceToWord(v, cabinet);
-  const double teddy = MeanDistanceToWord(scenes_->teddy_vocabulary, scenes_->teddy);
-  const double other = MeanDistanceToWord(scenes_->teddy_vocabulary, cabinet);
-  std::printf("[quantise] mean distance to the word centre, bits: cabinet/cabinet %.1f, teddy/teddy %.1f, "
-              "cabinet/teddy vocabulary %.1f (random pairs: ~128)\n", own, teddy, other);
+  std::printf("[cabinet] training on the 58 keyframes: %.3f s\n", test::Seconds(start));
+  const double own = test::MeanDistanceToWord(v, cabinet);
+  std::printf("[quantise] mean distance to the word centre, bits: cabinet/cabinet %.1f (random pairs: ~128)\n", own);
   EXPECT_LT(own, 25.0);
-  EXPECT_LT(teddy, 45.0);
-  EXPECT_LT(other, 70.0);
-  const std::vector<int> ranks = CabinetLoops(v, cabinet, "cabinet");
+  const std::vector<int> ranks = test::CabinetLoops(v, cabinet, "cabinet");
   ASSERT_EQ(ranks.size(), 8u);
-  // Keyframes 53-57 are within 0.5 m and 11 deg of keyframe 0 (groundtruth.txt); 50-52 are 20-31 deg off.
   for (int i = 53; i <= 57; ++i) EXPECT_GT(ranks[i - 50], 0) << "keyframe " << i;
 }
 
-TEST_F(VocabularySceneTest, VocabularyOfAnotherSceneStillRetrieves) {
-  ASSERT_GE(scenes_->teddy.size(), 60u);
-  const std::vector<int> ranks = CabinetLoops(scenes_->teddy_vocabulary, scenes_->cabinet, "teddy vocabulary");
+// A vocabulary trained on nine frames of another scene (fr1/desk) still finds the cabinet's loop.
+TEST_F(VocabularySampleTest, VocabularyOfAnotherSceneStillRetrieves) {
+  const std::vector<cv::Mat>& desk = scenes_->desk;
+  ASSERT_EQ(desk.size(), 9u);
+  size_t n = 0;
+  for (const cv::Mat& d : desk) n += static_cast<size_t>(d.rows);
+  const Vocabulary v = Vocabulary::Train(desk, VocabularyOptions(), 42);
+  const double own = test::MeanDistanceToWord(v, desk), other = test::MeanDistanceToWord(v, scenes_->cabinet);
+  std::printf("[desk vocabulary] %zu descriptors, %zu words; mean distance to the word centre, bits: desk %.1f, "
+              "cabinet %.1f (random pairs: ~128)\n", n, v.size(), own, other);
+  // Measured 6.3 and 62.0 bits (6,005 words for 9,000 descriptors). The bounds are the ones the
+  // cabinet vocabulary (about as many words per training descriptor) and the teddy vocabulary (on
+  // cabinet) are held to: 25 bits on its own scene, 70 on the other.
+  EXPECT_LT(own, 25.0);
+  EXPECT_LT(other, 70.0);
+  const std::vector<int> ranks = test::CabinetLoops(v, scenes_->cabinet, "desk vocabulary");
+  ASSERT_EQ(ranks.size(), 8u);
   const auto found = std::count_if(ranks.begin() + 3, ranks.end(), [](int r) { return r > 0; });
-  std::printf("[teddy vocabulary] %ld of keyframes 53-57 retrieve keyframes 0-5 in their top 3\n",
+  std::printf("[desk vocabulary] %ld of keyframes 53-57 retrieve keyframes 0-5 in their top 3\n",
               static_cast<long>(found));
+  // Measured 4 (53, 54, 56, 57); 3 as for the teddy vocabulary, which finds 3.
   EXPECT_GE(found, 3);
-}
-
-TEST_F(VocabularySceneTest, TransformAndQueryTimings) {
-  const Vocabulary& v = scenes_->teddy_vocabulary;
-  const std::vector<cv::Mat>& teddy = scenes_->teddy;
-  ASSERT_GE(v.size(), 5000u);
-  constexpr int kRepeats = 10;
-  size_t descriptors = 0;
-  std::vector<BowVector> bows;
-  auto start = std::chrono::steady_clock::now();
-  for (int r = 0; r < kRepeats; ++r)
-    for (const cv::Mat& d : teddy) bows.push_back(v.Transform(d)), descriptors += static_cast<size_t>(d.rows);
-  const double transform_ms = 1e3 * Seconds(start) / static_cast<double>(bows.size());
-  // 5,000 images: teddy's frames again and again (long posting lists: a worst case for the index).
-  BowDatabase db(&v);
-  for (int i = 0; i < 5000; ++i) db.Add(i, bows[static_cast<size_t>(i) % teddy.size()]);
-  start = std::chrono::steady_clock::now();
-  size_t returned = 0;
-  for (size_t q = 0; q < teddy.size(); ++q) returned += db.Query(bows[q], 10, nullptr).size();
-  const double query_ms = 1e3 * Seconds(start) / static_cast<double>(teddy.size());
-  std::printf("[timing] %zu words: Transform %.3f ms per image of %zu descriptors; Query over 5000 images %.3f ms\n",
-              v.size(), transform_ms, descriptors / bows.size(), query_ms);
-  EXPECT_EQ(returned, 10 * teddy.size());
-  EXPECT_LT(transform_ms, 5.0);  // loose: the machine is shared; the target is well under 1 ms
-  EXPECT_LT(query_ms, 100.0);
 }
 
 }  // namespace

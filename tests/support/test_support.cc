@@ -37,7 +37,16 @@ std::filesystem::path SourceDir() {
   return s != nullptr ? s : RECON_SOURCE_DIR_DEFAULT;
 }
 
-std::filesystem::path SharedDataDir() { return SourceDir().parent_path() / "shared" / "data"; }
+std::filesystem::path SharedDir() {
+  const char* s = std::getenv("RECON_SHARED_DIR");
+  return s != nullptr ? s : RECON_SHARED_DIR_DEFAULT;
+}
+
+std::filesystem::path SharedDataDir() { return SharedDir() / "data"; }
+
+std::filesystem::path TrajevalScript() { return SharedDir() / "tools" / "trajeval.py"; }
+
+std::filesystem::path SampleDataDir() { return SourceDir() / "sample_data"; }
 
 std::filesystem::path ReconBinary() {
   const char* s = std::getenv("RECON_BINARY");

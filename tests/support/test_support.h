@@ -24,8 +24,16 @@ class TempDir {
 
 // The repository root (the environment's RECON_SOURCE_DIR, else the one the tests were built from).
 std::filesystem::path SourceDir();
-// ../shared/data beside the repository (the real TUM subsets).
+// The shared folder beside the repository (RECON_SHARED_DIR overrides the configured one). Only
+// tests registered with recon_add_shared_test (label "shared") may read it: a clone on its own
+// has none.
+std::filesystem::path SharedDir();
+// SharedDir()/data: the real TUM subsets, fr3/teddy among them.
 std::filesystem::path SharedDataDir();
+// SharedDir()/tools/trajeval.py, the independent evaluator `recon eval` must agree with.
+std::filesystem::path TrajevalScript();
+// The repository's sample_data/ (fr1/desk 9 frames, fr3/cabinet keyframes): any test may read it.
+std::filesystem::path SampleDataDir();
 // The `recon` executable built with the tests (RECON_BINARY overrides).
 std::filesystem::path ReconBinary();
 
