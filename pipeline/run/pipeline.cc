@@ -270,10 +270,11 @@ RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const Co
     stage = "features";
     FeaturesStage features(&ctx, decode, depth_filter, cfg.features);
     features.Run();
+    if (stop_after("features")) return finish_ok();
     stage = "features_3d";
     CloudStage clouds(&ctx, decode, depth_filter, cfg.cloud, RegistrationStage::Uses3d(cfg.registration));
     clouds.Run();
-    if (stop_after("features") || stop_after("features_3d")) return finish_ok();
+    if (stop_after("features_3d")) return finish_ok();
     stage = "registration";
     RegistrationStage registration(&ctx, session, features, clouds, cfg.registration, cfg.matching, cfg.ransac,
                                    cfg.global, cfg.icp, cfg.fusion);

@@ -170,6 +170,16 @@ TEST_F(RunFolderTest, RunStoppedEarlyHoldsOnlyItsOwnOutputs) {
   EXPECT_TRUE(fs::exists(run_dir() / "report.html"));
 }
 
+// --until names the last stage that runs: features (2D) stops before the keyframe clouds.
+TEST_F(RunFolderTest, UntilFeaturesStopsBeforeTheThreeDFeatures) {
+  const CommandResult r = Run({"--until", "features", "--force", "all"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json run = RunJson(work(), "r");
+  std::vector<std::string> stages;
+  for (const auto& s : run["stages"]) stages.push_back(s["name"]);
+  EXPECT_EQ(stages, (std::vector<std::string>{"decode", "depth_filter", "features"}));
+}
+
 // compare --fail-on: a rule whose metric is missing fails the gate (exit 5) unless written METRIC?,
 // and a gate on runs/r whose latest attempt failed does not judge the older complete run.
 TEST_F(RunFolderTest, FailOnTreatsMissingMetricsAndStaleRunsAsFailures) {
