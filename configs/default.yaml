@@ -151,7 +151,7 @@ imu:
 
 # registration, IMU: gyro bias and gravity from the odometry, per window.
 imu_calibration:
-  window: 2.5                      # s, length of one calibration window (seed 002: 2-3 s)
+  window: 2.5                      # s, length of one calibration window (the gyro bias must show; it drifts)
   min_pairs: 10                    # reliable frame pairs a window needs for an estimate
   max_span: 1                      # s, longest chain of pairs in one gyro-bias residual
   vo_rotation_sigma_deg: 0.05      # deg, VO rotation noise per pose

@@ -6,10 +6,12 @@
 
 #include <exception>
 #include <map>
+#include <string>
 
 #include "pipeline/cli/commands.h"
 #include "pipeline/core/error.h"
 #include "pipeline/core/log.h"
+#include "pipeline/core/version.h"
 
 int main(int argc, char** argv) {
   // Frame-sized buffers (1-3 MB: images, cache files, EXR bytes) are allocated and freed for every
@@ -31,7 +33,7 @@ int main(int argc, char** argv) {
   recon::Logger log;
   CLI::App app{"recon: offline batch RGB-D(+IMU) reconstruction with a content-addressed stage cache.\n"
                "Exit codes: 0 success, 1 internal error, 2 usage/config error, 3 bad input data, 4 I/O error."};
-  app.set_version_flag("--version", "recon 0.1.0");
+  app.set_version_flag("--version", std::string("recon ") + recon::kReconVersion);
   app.require_subcommand(1);
   std::map<CLI::App*, recon::Action> actions;
   auto add = [&](const char* name, const char* help, recon::Action (*fn)(CLI::App*, recon::Logger*)) {

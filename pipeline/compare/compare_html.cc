@@ -5,35 +5,13 @@
 #include <filesystem>
 
 #include "pipeline/compare/compare.h"
+#include "pipeline/core/text.h"
 
 namespace recon {
 namespace {
 
 namespace fs = std::filesystem;
 
-std::string Escape(const std::string& s) {
-  std::string out;
-  out.reserve(s.size());
-  for (char c : s) {
-    switch (c) {
-      case '&':
-        out += "&amp;";
-        break;
-      case '<':
-        out += "&lt;";
-        break;
-      case '>':
-        out += "&gt;";
-        break;
-      case '"':
-        out += "&quot;";
-        break;
-      default:
-        out += c;
-    }
-  }
-  return out;
-}
 
 constexpr const char* kStyle = R"(
 body { font: 14px/1.45 system-ui, sans-serif; margin: 2em auto; max-width: 1100px; color: #222; }
@@ -53,25 +31,25 @@ std::string Link(const fs::path& file, const fs::path& html_dir, const std::stri
   std::error_code ec;
   fs::path rel = fs::relative(fs::absolute(file, ec), fs::absolute(html_dir, ec), ec);
   if (ec || rel.empty()) rel = fs::absolute(file, ec);
-  return fmt::format("<a href=\"{}\">{}</a>", Escape(rel.generic_string()), Escape(text));
+  return fmt::format("<a href=\"{}\">{}</a>", HtmlEscape(rel.generic_string()), HtmlEscape(text));
 }
 
 std::string Badge(const std::string& status) {
   const char* cls = status == "identical" ? "same" : status == "different" ? "diff" : "other";
-  return fmt::format("<span class=\"badge {}\">{}</span>", cls, Escape(status));
+  return fmt::format("<span class=\"badge {}\">{}</span>", cls, HtmlEscape(status));
 }
 
 std::string RowsTable(const std::vector<CompareRow>& rows) {
   std::string out = "<table><tr><th>measure</th><th>A</th><th>B</th><th>note</th></tr>\n";
   for (const CompareRow& r : rows) {
-    out += "<tr><td>" + Escape(r.label) + "</td>";
+    out += "<tr><td>" + HtmlEscape(r.label) + "</td>";
     if (r.b.empty()) {
-      out += "<td colspan=\"2\">" + Escape(r.a) + "</td>";
+      out += "<td colspan=\"2\">" + HtmlEscape(r.a) + "</td>";
     } else {
       const char* cls = r.a == r.b ? "num" : "num chg";
-      out += fmt::format("<td class=\"{}\">{}</td><td class=\"{}\">{}</td>", cls, Escape(r.a), cls, Escape(r.b));
+      out += fmt::format("<td class=\"{}\">{}</td><td class=\"{}\">{}</td>", cls, HtmlEscape(r.a), cls, HtmlEscape(r.b));
     }
-    out += "<td>" + Escape(r.note) + "</td></tr>\n";
+    out += "<td>" + HtmlEscape(r.note) + "</td></tr>\n";
   }
   return out + "</table>\n";
 }
@@ -80,18 +58,18 @@ std::string RowsTable(const std::vector<CompareRow>& rows) {
 
 std::string ComparisonToHtml(const Comparison& c, const fs::path& html_dir) {
   std::string h = "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n";
-  h += fmt::format("<title>recon compare: {} vs {}</title>\n<style>{}</style></head><body>\n", Escape(c.a.name),
-                   Escape(c.b.name), kStyle);
+  h += fmt::format("<title>recon compare: {} vs {}</title>\n<style>{}</style></head><body>\n", HtmlEscape(c.a.name),
+                   HtmlEscape(c.b.name), kStyle);
   h += "<h1>recon compare</h1>\n<p>";
   h += c.Identical()
            ? Badge("identical") + " all " + std::to_string(c.stages.size()) + " stages have the same results"
            : Badge("different") + fmt::format(" {} of {} stages differ", c.DifferentStages(), c.stages.size());
   h += "</p>\n<table><tr><th></th><th>A</th><th>B</th><th></th></tr>\n";
   h += fmt::format("<tr><td>folder</td><td><code>{}</code></td><td><code>{}</code></td><td></td></tr>\n",
-                   Escape(c.a.dir.string()), Escape(c.b.dir.string()));
+                   HtmlEscape(c.a.dir.string()), HtmlEscape(c.b.dir.string()));
   for (const CompareRow& r : c.run_rows)
-    h += fmt::format("<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>\n", Escape(r.label), Escape(r.a),
-                     Escape(r.b), Escape(r.note));
+    h += fmt::format("<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>\n", HtmlEscape(r.label), HtmlEscape(r.a),
+                     HtmlEscape(r.b), HtmlEscape(r.note));
   auto links = [&](const RunInfo& r) {
     std::string l = Link(r.dir / "report.html", html_dir, "report.html");
     const std::string j = Link(r.dir / "run.json", html_dir, "run.json");
@@ -106,15 +84,15 @@ std::string ComparisonToHtml(const Comparison& c, const fs::path& html_dir) {
     h += "<table><tr><th>option</th><th>A</th><th>B</th></tr>\n";
     for (const CompareRow& r : c.config_diff)
       h += fmt::format("<tr><td><code>{}</code></td><td class=\"chg\">{}</td><td class=\"chg\">{}</td></tr>\n",
-                       Escape(r.label), Escape(r.a), Escape(r.b));
+                       HtmlEscape(r.label), HtmlEscape(r.a), HtmlEscape(r.b));
     h += "</table>\n";
   }
 
   h += "<h2>First difference</h2>\n";
   if (c.divergence) {
-    h += fmt::format("<div class=\"box\"><b>{}</b>{}<ul>\n", Escape(c.divergence->stage),
-                     c.divergence->item.empty() ? "" : ", item &ldquo;" + Escape(c.divergence->item) + "&rdquo;");
-    for (const std::string& r : c.divergence->reasons) h += "<li><code>" + Escape(r) + "</code></li>\n";
+    h += fmt::format("<div class=\"box\"><b>{}</b>{}<ul>\n", HtmlEscape(c.divergence->stage),
+                     c.divergence->item.empty() ? "" : ", item &ldquo;" + HtmlEscape(c.divergence->item) + "&rdquo;");
+    for (const std::string& r : c.divergence->reasons) h += "<li><code>" + HtmlEscape(r) + "</code></li>\n";
     h += "</ul></div>\n";
   } else {
     h += "<p>None.</p>\n";
@@ -127,15 +105,15 @@ std::string ComparisonToHtml(const Comparison& c, const fs::path& html_dir) {
         "<tr><td><a href=\"#stage-{0}\">{0}</a></td><td>{1}</td><td class=\"num\">{2}</td><td class=\"num\">{3}</td>"
         "<td class=\"num\">{4}</td><td class=\"num\">{5:.3f} s</td><td class=\"num\">{6:.3f} s</td><td "
         "class=\"num\">{7}</td></tr>\n",
-        Escape(s.name), Badge(s.status), s.items_a, s.items_b, s.differing_items, s.seconds_a, s.seconds_b,
+        HtmlEscape(s.name), Badge(s.status), s.items_a, s.items_b, s.differing_items, s.seconds_a, s.seconds_b,
         s.seconds_a > 0 ? fmt::format("{:.2f}", s.TimeRatio()) : "-");
   h += "</table>\n";
   for (const StageComparison& s : c.stages) {
-    h += fmt::format("<h3 id=\"stage-{0}\">{0} {1}</h3>\n", Escape(s.name), Badge(s.status));
+    h += fmt::format("<h3 id=\"stage-{0}\">{0} {1}</h3>\n", HtmlEscape(s.name), Badge(s.status));
     if (!s.rows.empty()) h += RowsTable(s.rows);
     if (!s.notes.empty()) {
       h += "<div class=\"notes\">";
-      for (const std::string& n : s.notes) h += Escape(n) + "<br>";
+      for (const std::string& n : s.notes) h += HtmlEscape(n) + "<br>";
       h += "</div>\n";
     }
   }

@@ -86,11 +86,7 @@ class YamlReader : public OptionVisitor {
     const YAML::Node n = Take(name);
     if (!n) return;
     const std::string s = n.IsNull() ? std::string() : Scalar(name, n);
-    if (!spec.choices.empty() && std::find(spec.choices.begin(), spec.choices.end(), s) == spec.choices.end()) {
-      std::string list;
-      for (const std::string& c : spec.choices) list += (list.empty() ? "" : ", ") + c;
-      Fail(name, n, fmt::format("'{}' is not one of: {}", s, list));
-    }
+    if (const std::string why = ChoiceViolation(s, spec); !why.empty()) Fail(name, n, why);
     *v = s;
   }
   void Field(const char* name, std::vector<double>* v, const FieldSpec& spec) override {
@@ -134,13 +130,7 @@ class YamlReader : public OptionVisitor {
     return x;
   }
   void CheckRange(const char* name, const YAML::Node& n, double x, const FieldSpec& spec) const {
-    if (x < spec.min || x > spec.max) {
-      std::string range;
-      if (std::isinf(spec.max)) range = fmt::format(">= {}", spec.min);
-      else if (std::isinf(spec.min)) range = fmt::format("<= {}", spec.max);
-      else range = fmt::format("in [{}, {}]", spec.min, spec.max);
-      Fail(name, n, fmt::format("value {} is out of range: expected {}", x, range));
-    }
+    if (const std::string why = RangeViolation(x, spec); !why.empty()) Fail(name, n, why);
   }
   [[noreturn]] void Fail(const char* name, const YAML::Node& n, const std::string& what) const {
     throw ConfigError(fmt::format("{}: {}.{}: {}", Where(source_, n), section_, name, what));

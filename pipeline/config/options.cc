@@ -2,6 +2,9 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
+#include <cmath>
+
 namespace recon {
 namespace {
 
@@ -36,7 +39,50 @@ class NameCollector : public OptionVisitor {
   std::vector<std::string> names;
 };
 
+class SpecChecker : public OptionVisitor {
+ public:
+  void Field(const char*, bool*, const FieldSpec&) override {}
+  void Field(const char* name, int* v, const FieldSpec& s) override { Check(name, RangeViolation(*v, s)); }
+  void Field(const char* name, double* v, const FieldSpec& s) override {
+    Check(name, std::isfinite(*v) ? RangeViolation(*v, s) : "must be a finite number");
+  }
+  void Field(const char* name, std::string* v, const FieldSpec& s) override { Check(name, ChoiceViolation(*v, s)); }
+  void Field(const char* name, std::vector<double>* v, const FieldSpec& s) override {
+    for (double x : *v) Check(name, RangeViolation(x, s));
+  }
+
+ private:
+  static void Check(const char* name, const std::string& violation) {
+    if (!violation.empty()) throw OptionError(name, violation);
+  }
+};
+
 }  // namespace
+
+std::string RangeViolation(double x, const FieldSpec& spec) {
+  if (x >= spec.min && x <= spec.max) return "";
+  std::string range;
+  if (std::isinf(spec.max))
+    range = fmt::format(">= {}", spec.min);
+  else if (std::isinf(spec.min))
+    range = fmt::format("<= {}", spec.max);
+  else
+    range = fmt::format("in [{}, {}]", spec.min, spec.max);
+  return fmt::format("value {} is out of range: expected {}", x, range);
+}
+
+std::string ChoiceViolation(const std::string& value, const FieldSpec& spec) {
+  if (spec.choices.empty() || std::find(spec.choices.begin(), spec.choices.end(), value) != spec.choices.end())
+    return "";
+  std::string list;
+  for (const std::string& c : spec.choices) list += (list.empty() ? "" : ", ") + c;
+  return fmt::format("'{}' is not one of: {}", value, list);
+}
+
+void CheckFieldSpecs(const std::function<void(OptionVisitor&)>& describe) {
+  SpecChecker c;
+  describe(c);
+}
 
 std::string CanonicalOptions(const std::function<void(OptionVisitor&)>& describe) {
   CanonicalWriter w;

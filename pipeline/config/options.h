@@ -77,4 +77,20 @@ std::string CanonicalOf(const Opts& opts) {
 // The names of the fields an options struct declares, in order.
 std::vector<std::string> FieldNames(const std::function<void(OptionVisitor&)>& describe);
 
+// What is wrong with a value under its spec ("value 9 is out of range: expected in [1, 5]",
+// "'x' is not one of: a, b"), or "" when it is allowed. The YAML loader and CheckSpecs both use these,
+// so a range is written once, in Describe.
+std::string RangeViolation(double value, const FieldSpec& spec);
+std::string ChoiceViolation(const std::string& value, const FieldSpec& spec);
+
+// Throws OptionError for the first field whose value its FieldSpec does not allow. Every Options
+// struct's Check() starts here and adds only what involves several fields.
+void CheckFieldSpecs(const std::function<void(OptionVisitor&)>& describe);
+
+template <class Opts>
+void CheckSpecs(const Opts& opts) {
+  Opts copy = opts;
+  CheckFieldSpecs([&](OptionVisitor& v) { copy.Describe(v); });
+}
+
 }  // namespace recon

@@ -20,4 +20,7 @@ double ParseDoubleField(std::string_view field, const std::string& source, int l
 bool ParseDouble(std::string_view s, double* out);
 bool ParseInt(std::string_view s, long long* out);
 
+// `text` with & < > " ' as HTML character references, for text and attribute values.
+std::string HtmlEscape(std::string_view text);
+
 }  // namespace recon

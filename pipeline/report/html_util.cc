@@ -6,22 +6,6 @@
 
 namespace recon::report {
 
-std::string Escape(std::string_view text) {
-  std::string out;
-  out.reserve(text.size());
-  for (char c : text) {
-    switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      case '\'': out += "&#39;"; break;
-      default: out += c;
-    }
-  }
-  return out;
-}
-
 std::string Fixed(double value, int decimals) {
   if (!std::isfinite(value)) return "–";
   return fmt::format("{:.{}f}", value, decimals);

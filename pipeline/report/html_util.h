@@ -7,10 +7,12 @@
 #include <string>
 #include <string_view>
 
+#include "pipeline/core/text.h"
+
 namespace recon::report {
 
 // Text made safe for HTML element content and attribute values.
-std::string Escape(std::string_view text);
+inline std::string Escape(std::string_view text) { return HtmlEscape(text); }
 
 // A number with `decimals` decimals; "–" when not finite.
 std::string Fixed(double value, int decimals);

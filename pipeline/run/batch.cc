@@ -14,6 +14,7 @@
 
 #include "pipeline/core/error.h"
 #include "pipeline/core/fs.h"
+#include "pipeline/core/text.h"
 #include "pipeline/run/context.h"
 #include "pipeline/run/pipeline_config.h"
 #include "pipeline/run/run_folder.h"
@@ -89,12 +90,6 @@ std::string CsvField(const std::string& s) {
   return out + "\"";
 }
 
-std::string HtmlEscape(const std::string& s) {
-  std::string out;
-  for (char c : s)
-    out += c == '&' ? "&amp;" : c == '<' ? "&lt;" : c == '>' ? "&gt;" : c == '"' ? "&quot;" : std::string(1, c);
-  return out;
-}
 
 }  // namespace
 

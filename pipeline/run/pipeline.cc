@@ -8,6 +8,7 @@
 #include "pipeline/cache/cache.h"
 #include "pipeline/core/error.h"
 #include "pipeline/core/fs.h"
+#include "pipeline/core/version.h"
 #include "pipeline/run/context.h"
 #include "pipeline/run/run_folder.h"
 #include "pipeline/run/run_manifest.h"
@@ -26,8 +27,6 @@
 
 namespace recon {
 namespace {
-
-constexpr const char* kVersionString = "0.1.0";
 
 std::string NowIso8601() {
   const std::time_t now = std::time(nullptr);
@@ -207,7 +206,7 @@ RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const Co
   RunResult result;
   result.run_dir = folder.final_dir();
   nlohmann::json& m = result.manifest;
-  m = {{"recon_version", kVersionString}, {"run", name}, {"started", NowIso8601()}, {"status", "running"},
+  m = {{"recon_version", kReconVersion}, {"run", name}, {"started", NowIso8601()}, {"status", "running"},
        {"threads", ctx.threads()}, {"until", req.until}, {"config", loader.ToJson()},
        {"work_dir", std::filesystem::absolute(req.work_dir).lexically_normal().string()},
        {"stage_sections", StageSections()}};

@@ -8,6 +8,8 @@ void RunOptions::Describe(OptionVisitor& v) {
   v.Field("evaluate", &evaluate, NotInKey().Doc("evaluate against groundtruth.txt when present"));
 }
 
+void RunOptions::Check() const { CheckSpecs(*this); }
+
 ConfigLoader MakeConfigLoader(PipelineConfig* c) {
   return ConfigLoader({
       MakeSection("run", "How the run executes (no effect on results or cache keys).", &c->run),

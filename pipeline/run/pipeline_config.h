@@ -30,7 +30,7 @@ struct RunOptions {
   bool evaluate = true;            // evaluate against groundtruth.txt when the session has one
 
   void Describe(OptionVisitor& v);
-  void Check() const {}
+  void Check() const;
 };
 
 struct PipelineConfig {

@@ -15,24 +15,6 @@ bool InInterval(double t, double start, double duration) {
   return start >= 0 && duration > 0 && t >= start - kEps && t < start + duration - kEps;
 }
 
-// Checks every field against the range its Describe() declares, so that options set in code are
-// held to the same limits as options read from YAML.
-class RangeChecker : public OptionVisitor {
- public:
-  void Field(const char*, bool*, const FieldSpec&) override {}
-  void Field(const char* name, int* v, const FieldSpec& s) override { Check(name, *v, s); }
-  void Field(const char* name, double* v, const FieldSpec& s) override { Check(name, *v, s); }
-  void Field(const char*, std::string*, const FieldSpec&) override {}
-  void Field(const char*, std::vector<double>*, const FieldSpec&) override {}
-
- private:
-  static void Check(const char* name, double v, const FieldSpec& s) {
-    if (!std::isfinite(v)) throw OptionError(name, "must be a finite number");
-    if (v < s.min || v > s.max)
-      throw OptionError(name, fmt::format("value {} is out of range [{}, {}]", v, s.min, s.max));
-  }
-};
-
 }  // namespace
 
 void SynthOptions::Describe(OptionVisitor& v) {
@@ -71,9 +53,7 @@ void SynthOptions::Describe(OptionVisitor& v) {
 }
 
 void SynthOptions::Check() const {
-  SynthOptions copy = *this;
-  RangeChecker ranges;
-  copy.Describe(ranges);
+  CheckSpecs(*this);
   if (seed > static_cast<uint64_t>(INT_MAX)) throw OptionError("seed", fmt::format("must be at most {}", INT_MAX));
   if (!(cx >= 0 && cx <= width)) throw OptionError("cx", fmt::format("must lie in [0, width = {}]", width));
   if (!(cy >= 0 && cy <= height)) throw OptionError("cy", fmt::format("must lie in [0, height = {}]", height));

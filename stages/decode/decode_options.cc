@@ -19,6 +19,6 @@ void DecodeOptions::Describe(OptionVisitor& v) {
   v.Field("fps", &fps, Range(0.1, 1000).Doc("Hz, frame rate for layouts without timestamps (Open3D/Redwood)"));
 }
 
-void DecodeOptions::Check() const {}
+void DecodeOptions::Check() const { CheckSpecs(*this); }
 
 }  // namespace recon

@@ -45,18 +45,12 @@ void DepthFilterOptions::Describe(OptionVisitor& v) {
 }
 
 void DepthFilterOptions::Check() const {
+  CheckSpecs(*this);
   if (kernel < 3 || kernel > 15 || kernel % 2 == 0) throw OptionError("kernel", "must be odd and in 3..15 (px)");
-  if (!(peak_threshold >= 1e-3 && peak_threshold <= 1)) throw OptionError("peak_threshold", "must be in [0.001, 1]");
-  if (peak_action != "replace" && peak_action != "invalidate")
-    throw OptionError("peak_action", "must be 'replace' or 'invalidate'");
-  if (mode != "peaks" && mode != "median") throw OptionError("mode", "must be 'peaks' or 'median'");
   if (surface_support < 0 || surface_support >= kernel * kernel)
     throw OptionError("surface_support", "must be in 0..kernel*kernel-1");
   if (!(min_depth >= 0)) throw OptionError("min_depth", "must be >= 0 (m)");
   if (!(min_depth < max_depth)) throw OptionError("max_depth", "must be greater than min_depth (m)");
-  if (!(min_valid_fraction >= 0 && min_valid_fraction <= 1))
-    throw OptionError("min_valid_fraction", "must be in [0, 1]");
-  if (!(fill_min_valid >= 0.5 && fill_min_valid <= 1)) throw OptionError("fill_min_valid", "must be in [0.5, 1]");
 }
 
 namespace {

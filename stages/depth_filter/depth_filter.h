@@ -1,5 +1,5 @@
-// Invalid-aware median filtering of depth with salt-and-pepper peak removal (seed 002: "median
-// filtering with some basic peak detection for salt and pepper noise").
+// Invalid-aware median filtering of depth with salt-and-pepper peak removal: isolated pixels far from
+// every valid neighbour are removed first, then each pixel takes the median of its valid neighbours.
 #pragma once
 
 #include <opencv2/core.hpp>

@@ -123,7 +123,7 @@ void ExportOptions::Describe(OptionVisitor& v) {
   v.Field("cloud_pixel_stride", &cloud_pixel_stride, Range(1, 64).Doc("px, back-project every n-th pixel into cloud.ply"));
 }
 
-void ExportOptions::Check() const {}
+void ExportOptions::Check() const { CheckSpecs(*this); }
 
 ExportStage::ExportStage(RunContext* ctx, const DecodeStage& decode, const DepthFilterStage& depth,
                          std::map<size_t, StampedPose> trajectory, const ExportConfig& config)

@@ -27,7 +27,10 @@ void GltfOptions::Describe(OptionVisitor& v) {
   v.Field("double_sided", &double_sided, Any().Doc("material.doubleSided: viewers draw back faces too"));
 }
 
-void GltfOptions::Check() const { GltfFromWorld(up_axis); }
+void GltfOptions::Check() const {
+  CheckSpecs(*this);
+  GltfFromWorld(up_axis);
+}
 
 Eigen::Matrix3d GltfFromWorld(std::string_view up_axis) {
   Eigen::Matrix3d r;

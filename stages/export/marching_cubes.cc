@@ -20,7 +20,7 @@ void MeshOptions::Describe(OptionVisitor& v) {
 }
 
 void MeshOptions::Check() const {
-  if (!(min_weight >= 0 && min_weight <= 1e9)) throw OptionError("min_weight", "must be in [0, 1e9]");
+  CheckSpecs(*this);
   if (min_component_triangles < 0) throw OptionError("min_component_triangles", "must be >= 0");
 }
 

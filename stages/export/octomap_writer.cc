@@ -29,9 +29,8 @@ void OctoMapOptions::Describe(OptionVisitor& v) {
 }
 
 void OctoMapOptions::Check() const {
-  if (!(resolution >= 0.001 && resolution <= 10)) throw OptionError("resolution", "must be in [0.001, 10] (m)");
+  CheckSpecs(*this);
   if (!(max_range > 0 && max_range <= 1000)) throw OptionError("max_range", "must be in (0, 1000] (m)");
-  if (pixel_stride < 1 || pixel_stride > 64) throw OptionError("pixel_stride", "must be in 1..64 (px)");
   if (!(prob_hit > 0.5 && prob_hit < 1)) throw OptionError("prob_hit", "must be in (0.5, 1)");
   if (!(prob_miss > 0 && prob_miss < 0.5)) throw OptionError("prob_miss", "must be in (0, 0.5)");
   if (!(clamp_min > 0 && clamp_min < occupancy_threshold))

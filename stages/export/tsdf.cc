@@ -30,16 +30,10 @@ void TsdfOptions::Describe(OptionVisitor& v) {
 }
 
 void TsdfOptions::Check() const {
-  if (!(voxel_size >= 1e-3 && voxel_size <= 1)) throw OptionError("voxel_size", "must be in [0.001, 1] (m)");
-  if (!(truncation >= 1 && truncation <= 64)) throw OptionError("truncation", "must be in [1, 64] (voxels)");
+  CheckSpecs(*this);
   if (!(min_depth >= 0)) throw OptionError("min_depth", "must be >= 0 (m)");
   if (!(max_depth > min_depth && max_depth <= 100))
     throw OptionError("max_depth", "must be greater than min_depth and at most 100 (m)");
-  if (block_size < 2 || block_size > 32) throw OptionError("block_size", "must be in 2..32 (voxels)");
-  if (weighting != "depth" && weighting != "constant")
-    throw OptionError("weighting", "must be 'depth' or 'constant'");
-  if (!(max_weight >= 1e-3 && max_weight <= 1e9)) throw OptionError("max_weight", "must be in [0.001, 1e9]");
-  if (pixel_stride < 1 || pixel_stride > 64) throw OptionError("pixel_stride", "must be in 1..64 (px)");
 }
 
 namespace {

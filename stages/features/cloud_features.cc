@@ -33,17 +33,10 @@ void CloudOptions::Describe(OptionVisitor& v) {
 }
 
 void CloudOptions::Check() const {
-  if (every < 1 || every > 1000) throw OptionError("every", "must be in 1..1000 (frames)");
-  if (!(voxel_size >= 1e-3 && voxel_size <= 1)) throw OptionError("voxel_size", "must be in [0.001, 1] (m)");
-  if (!(normal_radius >= 1e-3 && normal_radius <= 1))
-    throw OptionError("normal_radius", "must be in [0.001, 1] (m)");
-  if (fpfh != "on_demand" && fpfh != "always") throw OptionError("fpfh", "must be 'on_demand' or 'always'");
-  if (!(fpfh_radius >= 1e-3 && fpfh_radius <= 1)) throw OptionError("fpfh_radius", "must be in [0.001, 1] (m)");
+  CheckSpecs(*this);
   if (!(min_depth >= 0)) throw OptionError("min_depth", "must be >= 0 (m)");
   if (!(max_depth > min_depth && max_depth <= 1000))
     throw OptionError("max_depth", "must be greater than min_depth and at most 1000 (m)");
-  if (pixel_stride < 1 || pixel_stride > 16) throw OptionError("pixel_stride", "must be in 1..16 (px)");
-  if (backend != "recon" && backend != "pcl") throw OptionError("backend", "must be 'recon' or 'pcl'");
 }
 
 namespace cloud {

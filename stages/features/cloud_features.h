@@ -1,6 +1,6 @@
 // The 3D features of a keyframe: the filtered depth back-projected into a coloured cloud, voxel-
 // downsampled, with normals, per-point intensity gradients on the tangent plane (for coloured ICP,
-// Park, Zhou & Koltun, ICCV 2017) and FPFH descriptors (Rusu, Blodow & Beetz, ICRA 2009; seed 002).
+// Park, Zhou & Koltun, ICCV 2017) and FPFH descriptors (Rusu, Blodow & Beetz, ICRA 2009).
 // The steps compute what pcl::VoxelGrid, pcl::NormalEstimation and pcl::FPFHEstimation compute: with
 // backend "pcl" those classes do it (cloud_pcl_reference.cc, the only PCL code); with "recon" (the
 // default) our own steps share one neighbour search, about 15x faster on teddy frames (PCL's FPFH

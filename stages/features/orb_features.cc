@@ -30,14 +30,8 @@ void OrbOptions::Describe(OptionVisitor& v) {
 }
 
 void OrbOptions::Check() const {
-  if (max_features < 1 || max_features > 100000) throw OptionError("max_features", "must be in 1..100000");
-  if (levels < 1 || levels > 16) throw OptionError("levels", "must be in 1..16");
+  CheckSpecs(*this);
   if (!(scale_factor > 1 && scale_factor <= 2)) throw OptionError("scale_factor", "must be in (1, 2]");
-  if (fast_threshold < 1 || fast_threshold > 254) throw OptionError("fast_threshold", "must be in 1..254");
-  if (edge_threshold < 15 || edge_threshold > 128)
-    throw OptionError("edge_threshold", "must be in 15..128 px (at least the patch radius)");
-  if (grid_cols < 1 || grid_cols > 64) throw OptionError("grid_cols", "must be in 1..64");
-  if (grid_rows < 1 || grid_rows > 64) throw OptionError("grid_rows", "must be in 1..64");
   if (!(min_depth >= 0)) throw OptionError("min_depth", "must be >= 0 (m)");
   if (!(max_depth > min_depth)) throw OptionError("max_depth", "must be greater than min_depth (m)");
 }

@@ -1,4 +1,4 @@
-// ORB features of one frame (oFAST on an image pyramid + rBRIEF, Rublee et al. 2011; seed 001),
+// ORB features of one frame (oFAST on an image pyramid + rBRIEF, Rublee et al. 2011),
 // spread over the image by grid bucketing and back-projected to 3D with the filtered depth.
 #pragma once
 

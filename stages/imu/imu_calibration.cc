@@ -13,7 +13,8 @@
 namespace recon {
 
 void ImuCalibrationOptions::Describe(OptionVisitor& v) {
-  v.Field("window", &window, Range(0.1, 3600).Doc("s, length of one calibration window (seed 002: 2-3 s)"));
+  v.Field("window", &window,
+          Range(0.1, 3600).Doc("s, length of one calibration window (the gyro bias must show; it drifts)"));
   v.Field("min_pairs", &min_pairs, AtLeast(1).Doc("reliable frame pairs a window needs for an estimate"));
   v.Field("max_span", &max_span, Range(0.01, 60).Doc("s, longest chain of pairs in one gyro-bias residual"));
   v.Field("vo_rotation_sigma_deg", &vo_rotation_sigma_deg, Range(1e-6, 90).Doc("deg, VO rotation noise per pose"));
@@ -25,8 +26,8 @@ void ImuCalibrationOptions::Describe(OptionVisitor& v) {
 }
 
 void ImuCalibrationOptions::Check() const {
+  CheckSpecs(*this);
   if (!(window >= 0.1)) throw OptionError("window", "must be >= 0.1 (s)");
-  if (min_pairs < 1) throw OptionError("min_pairs", "must be >= 1");
   if (!(max_span > 0)) throw OptionError("max_span", "must be > 0 (s)");
   if (!(vo_rotation_sigma_deg > 0)) throw OptionError("vo_rotation_sigma_deg", "must be > 0 (deg)");
   if (!(vo_position_sigma > 0)) throw OptionError("vo_position_sigma", "must be > 0 (m)");

@@ -1,4 +1,4 @@
-// IMU calibration from visual odometry (seed 002: "calibration from visual odometry every 2-3 s"):
+// IMU calibration from visual odometry, repeated every few seconds so that slowly drifting biases are tracked:
 // per window of `window` seconds, the gyro bias from the VO rotations and gravity in the VO world
 // frame together with the frame velocities from the VO positions, both linear least squares over
 // the window's reliable frame pairs. The result is piecewise constant in time (CalibrationAt).
@@ -31,7 +31,7 @@ namespace recon {
 
 // Options of the calibration (YAML section `imu_calibration`).
 struct ImuCalibrationOptions {
-  double window = 2.5;              // s, length of one calibration window (seed 002: every 2-3 s)
+  double window = 2.5;              // s, length of one calibration window
   int min_pairs = 10;               // reliable frame pairs a window needs for an estimate
   double max_span = 1.0;            // s, longest chain of pairs in one gyro-bias residual
   double vo_rotation_sigma_deg = 0.05;  // deg, VO rotation noise per span end (weights the bias fit)

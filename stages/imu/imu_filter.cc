@@ -16,7 +16,7 @@ void ImuFilterOptions::Describe(OptionVisitor& v) {
 }
 
 void ImuFilterOptions::Check() const {
-  if (!(cutoff_hz >= 0)) throw OptionError("cutoff_hz", "must be >= 0 (Hz; 0 = no filtering)");
+  CheckSpecs(*this);
   if (!(std::abs(time_offset) <= 10)) throw OptionError("time_offset", "must be within [-10, 10] (s)");
 }
 

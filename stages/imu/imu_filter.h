@@ -1,4 +1,4 @@
-// Zero-phase low-pass filtering of IMU samples (seed 002: "IMU low-pass filter"). Offline, so the
+// Zero-phase low-pass filtering of IMU samples (vibration and sensor noise above the motion's band). Offline, so the
 // filter may look ahead: a 2nd-order Butterworth run forward and then backward over the samples
 // (filtfilt), whose combined response |H|^2 has no phase lag at all and -6 dB at the cutoff.
 #pragma once

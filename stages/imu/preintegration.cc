@@ -8,6 +8,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "pipeline/core/rigid.h"
+
 namespace recon {
 
 void ImuNoise::Describe(OptionVisitor& v) {
@@ -18,10 +20,7 @@ void ImuNoise::Describe(OptionVisitor& v) {
 }
 
 void ImuNoise::Check() const {
-  if (!(gyro_density >= 0)) throw OptionError("gyro_density", "must be >= 0 (rad/s/sqrt(Hz))");
-  if (!(accel_density >= 0)) throw OptionError("accel_density", "must be >= 0 (m/s^2/sqrt(Hz))");
-  if (!(gyro_random_walk >= 0)) throw OptionError("gyro_random_walk", "must be >= 0 (rad/s^2/sqrt(Hz))");
-  if (!(accel_random_walk >= 0)) throw OptionError("accel_random_walk", "must be >= 0 (m/s^3/sqrt(Hz))");
+  CheckSpecs(*this);
 }
 
 Matrix6d ImuNoise::BiasDrift(double seconds) const {
@@ -33,22 +32,16 @@ Matrix6d ImuNoise::BiasDrift(double seconds) const {
 
 namespace {
 
-Eigen::Matrix3d Hat(const Eigen::Vector3d& w) {
-  Eigen::Matrix3d m;
-  m << 0, -w.z(), w.y(), w.z(), 0, -w.x(), -w.y(), w.x(), 0;
-  return m;
-}
-
 Eigen::Matrix3d ExpSO3(const Eigen::Vector3d& w) {
   const double angle = w.norm();
-  if (angle < 1e-12) return Eigen::Matrix3d::Identity() + Hat(w);
+  if (angle < 1e-12) return Eigen::Matrix3d::Identity() + Skew(w);
   return Eigen::AngleAxisd(angle, w / angle).toRotationMatrix();
 }
 
 // Right Jacobian of SO(3) (Forster sec. II, the first-order Exp(phi + dphi) expansion).
 Eigen::Matrix3d RightJacobian(const Eigen::Vector3d& w) {
   const double a = w.norm();
-  const Eigen::Matrix3d W = Hat(w);
+  const Eigen::Matrix3d W = Skew(w);
   if (a < 1e-6) return Eigen::Matrix3d::Identity() - 0.5 * W + W * W / 6;
   return Eigen::Matrix3d::Identity() - (1 - std::cos(a)) / (a * a) * W + (a - std::sin(a)) / (a * a * a) * W * W;
 }
@@ -112,7 +105,7 @@ void Preintegration::Step(const ImuSample& a, const ImuSample& b) {
   const Eigen::Matrix3d dRk = ExpSO3(w * dt), Jr = RightJacobian(w * dt);
   const Eigen::Matrix3d R_next = d.dR * dRk;
   const Eigen::Vector3d acc_i = 0.5 * (d.dR * acc_a + R_next * acc_b);  // midpoint, in frame i
-  const Eigen::Matrix3d R_acc = d.dR * Hat(acc);
+  const Eigen::Matrix3d R_acc = d.dR * Skew(acc);
   const double dt2 = dt * dt;
 
   // Noise propagation, Forster appendix A: Sigma' = A Sigma A^T + B Sigma_eta B^T with the
@@ -204,7 +197,7 @@ ImuRelative RelativePoseFromImu(const ImuDelta& delta, const Eigen::Isometry3d& 
   const Eigen::Matrix3d R_cb = cam_from_imu.linear();
   Matrix6d Ad = Matrix6d::Zero();
   Ad.block<3, 3>(0, 0) = R_cb;
-  Ad.block<3, 3>(0, 3) = Hat(cam_from_imu.translation()) * R_cb;
+  Ad.block<3, 3>(0, 3) = Skew(cam_from_imu.translation()) * R_cb;
   Ad.block<3, 3>(3, 3) = R_cb;
   Matrix6d sigma_c = Ad * sigma_b * Ad.transpose();
   sigma_c = 0.5 * (sigma_c + sigma_c.transpose());

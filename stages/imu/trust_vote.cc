@@ -1,4 +1,5 @@
-// Trust voting (seed 002) and information-weighted fusion on the tangent space (rules in the header).
+// Trust voting between independent estimates and information-weighted fusion on the tangent space
+// (rules in the header).
 #include "stages/imu/trust_vote.h"
 
 #include <Eigen/Cholesky>
@@ -22,12 +23,9 @@ void VoteOptions::Describe(OptionVisitor& v) {
 }
 
 void VoteOptions::Check() const {
+  CheckSpecs(*this);
   if (!(agree_translation > 0)) throw OptionError("agree_translation", "must be > 0 (m)");
   if (!(agree_rotation_deg > 0)) throw OptionError("agree_rotation_deg", "must be > 0 (deg)");
-  if (!(mahalanobis_gate >= 0)) throw OptionError("mahalanobis_gate", "must be >= 0 (0 = off)");
-  if (!(imu_gap_seconds >= 0)) throw OptionError("imu_gap_seconds", "must be >= 0 (s)");
-  if (!(min_fitness_3d >= 0 && min_fitness_3d <= 1)) throw OptionError("min_fitness_3d", "must be in [0, 1]");
-  if (!(min_quality_2d >= 0 && min_quality_2d <= 1)) throw OptionError("min_quality_2d", "must be in [0, 1]");
 }
 
 namespace {

@@ -1,7 +1,7 @@
-// Trust voting between the relative-pose estimates of one frame pair (seed 002, "Output Fusion -
-// Trust"): "if all 3 agree ... an output between all 3 with weights according to each method's
-// accuracy; if one disagrees and the other two agree, discard it; if all three disagree: on the short
-// term the IMU is the most trusted, on the long term the 3D matching". The weighting is the
+// Trust voting between the relative-pose estimates of one frame pair (2D, 3D, IMU): when all three
+// agree, the output lies between them, weighted by each method's accuracy; when one disagrees and the
+// other two agree, it is discarded; when all three disagree, the IMU is trusted over a short gap and
+// the 3D registration over a long one (the IMU drifts, 3D registration does not). The weighting is the
 // information-weighted mean on the tangent space (the maximum-likelihood fusion of Gaussian
 // measurements, e.g. Barfoot, "State Estimation for Robotics", sec. 7.3.5).
 #pragma once

@@ -9,16 +9,12 @@
 
 #include "pipeline/core/error.h"
 #include "pipeline/core/fs.h"
+#include "pipeline/core/rigid.h"
 #include "pipeline/run/cached_item.h"
 #include "pipeline/run/item_stage.h"
 #include "stages/loop_closure/bow_database.h"
 
 namespace recon {
-namespace {
-
-double AngleDeg(const Eigen::Matrix3d& R) { return Eigen::AngleAxisd(R).angle() * 180.0 / M_PI; }
-
-}  // namespace
 
 void LoopClosureOptions::Describe(OptionVisitor& v) {
   v.Field("enabled", &enabled, Any().Doc("look for loop closures"));
@@ -41,6 +37,7 @@ void LoopClosureOptions::Describe(OptionVisitor& v) {
 }
 
 void LoopClosureOptions::Check() const {
+  CheckSpecs(*this);
   if (vocabulary.empty()) throw OptionError("vocabulary", "must be 'session' or a file path");
 }
 
@@ -52,7 +49,7 @@ LoopClosureStage::LoopClosureStage(RunContext* ctx, const SessionInfo& session, 
     : ctx_(ctx), session_(&session), features_(&features), clouds_(&clouds), registration_(&registration),
       options_(options), vocabulary_options_(vocabulary), reg_options_(reg_options), match_(match), ransac_(ransac),
       global_(global), icp_(icp) {
-  // Verification is stricter than odometry (seed 002: checks against false positives).
+  // Verification is stricter than odometry: a false loop bends the whole graph, a missed one costs little.
   ransac_.min_inliers = std::max(ransac_.min_inliers, options.min_inliers);
   icp_.min_fitness = std::max(icp_.min_fitness, options.min_fitness);
 }
@@ -73,7 +70,7 @@ void LoopClosureStage::SelectKeyframes() {
       const Eigen::Isometry3d rel = odometry_[keyframe_position_.back()].world_from_cam.inverse() *
                                     odometry_[k].world_from_cam;
       take = rel.translation().norm() >= options_.keyframe_translation ||
-             AngleDeg(rel.linear()) >= options_.keyframe_rotation;
+             RotationDeg(rel.linear()) >= options_.keyframe_rotation;
     }
     if (!take) continue;
     keyframes_.push_back(frames[k]);
@@ -200,7 +197,7 @@ bool LoopClosureStage::WithinDrift(const Candidate& c, const Edge& e, std::strin
   const double path = path_length_[c.query] - path_length_[c.match];
   const double max_t = std::max(options_.drift_floor_translation, options_.drift_translation * path);
   const double max_r = std::max(options_.drift_floor_rotation, options_.drift_rotation * path);
-  const double dt = diff.translation().norm(), dr = AngleDeg(diff.linear());
+  const double dt = diff.translation().norm(), dr = RotationDeg(diff.linear());
   *why = fmt::format("differs from the odometry by {:.3f} m / {:.1f} deg over a {:.2f} m path (allowed {:.3f} m / "
                      "{:.1f} deg)",
                      dt, dr, path, max_t, max_r);

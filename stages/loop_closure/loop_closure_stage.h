@@ -1,8 +1,8 @@
 // The loop_closure stage: keyframes chosen by motion along the odometry, loop candidates from three
-// sources (seed 002's keyframe buffer, bag-of-words retrieval, spatial proximity under the current
-// estimate), and geometric verification of each candidate with the 2D + 3D registration under
-// stricter gates. Candidates are cheap to list; their verifications are independent, cached items
-// computed in parallel.
+// sources (a buffer of keyframes sampled over the whole session, bag-of-words retrieval, spatial
+// proximity under the current estimate), and geometric verification of each candidate with the
+// 2D + 3D registration under stricter gates. Candidates are cheap to list; their verifications are
+// independent, cached items computed in parallel.
 #pragma once
 
 #include <string>
@@ -25,7 +25,7 @@ struct LoopClosureOptions {
   double keyframe_translation = 0.10;   // m: a new keyframe once the camera moved this far from the last one
   double keyframe_rotation = 10.0;      // degrees: or turned this much
   int keyframe_every = 0;               // > 0: every k-th frame is a keyframe instead (motion is ignored)
-  int buffer_size = 12;                 // keyframes sampled uniformly over the session so far (seed 002)
+  int buffer_size = 12;                 // keyframes sampled uniformly over the session so far
   int bow_top_k = 3;                    // appearance candidates per keyframe
   double min_time_gap = 5.0;            // s: keyframes closer in time are neighbours, not loops
   double spatial_radius = 1.0;          // m: spatial candidates within this under the odometry estimate

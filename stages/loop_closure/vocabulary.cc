@@ -36,12 +36,9 @@ void VocabularyOptions::Describe(OptionVisitor& v) {
 }
 
 void VocabularyOptions::Check() const {
-  if (branching < 2 || branching > 64) throw OptionError("branching", "must be in 2..64");
-  if (depth < 1 || depth > 16) throw OptionError("depth", "must be in 1..16");
+  CheckSpecs(*this);
   if (std::pow(static_cast<double>(branching), depth) > 16777216.0)
     throw OptionError("depth", "branching^depth must be at most 2^24 words");
-  if (max_descriptors < 1 || max_descriptors > 100000000) throw OptionError("max_descriptors", "must be in 1..1e8");
-  if (kmeans_iterations < 1 || kmeans_iterations > 1000) throw OptionError("kmeans_iterations", "must be in 1..1000");
 }
 
 namespace {

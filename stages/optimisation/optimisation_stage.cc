@@ -7,17 +7,12 @@
 #include <map>
 #include <optional>
 
+#include "pipeline/core/rigid.h"
 #include "pipeline/run/cached_item.h"
 #include "stages/imu/preintegration.h"
 
 namespace recon {
 namespace {
-
-Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d s;
-  s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return s;
-}
 
 // Adjoint of T for tangents ordered (rho, phi): Exp(Ad(T) d) = T Exp(d) T^-1.
 Eigen::Matrix<double, 6, 6> Adjoint(const Eigen::Isometry3d& T) {

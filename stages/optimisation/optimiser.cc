@@ -57,22 +57,7 @@ PoseGraphEdge BuildGravityEdge(int i, int j, const Eigen::Isometry3d& T_i_j, con
 }
 
 void OptimiserOptions::Check() const {
-  if (loss != "none" && loss != "huber" && loss != "cauchy") throw OptionError("loss", "must be none, huber or cauchy");
-  if (gravity_factors != "auto" && gravity_factors != "on" && gravity_factors != "off")
-    throw OptionError("gravity_factors", "must be auto, on or off");
-  if (!(gravity_sigma_deg > 0)) throw OptionError("gravity_sigma_deg", "must be > 0 (degrees)");
-  if (!(gravity_window > 0)) throw OptionError("gravity_window", "must be > 0 (s)");
-  if (!(loss_scale > 0 && loss_scale <= 1e9)) throw OptionError("loss_scale", "must be in (0, 1e9] (chi)");
-  if (outlier_rejection != "none" && outlier_rejection != "switchable" && outlier_rejection != "prune")
-    throw OptionError("outlier_rejection", "must be none, switchable or prune");
-  if (!(switch_prior_sigma > 0 && switch_prior_sigma <= 1e9))
-    throw OptionError("switch_prior_sigma", "must be in (0, 1e9]");
-  if (!(prune_chi2 > 0 && prune_chi2 <= 1e12)) throw OptionError("prune_chi2", "must be in (0, 1e12]");
-  if (prune_rounds < 1 || prune_rounds > 100) throw OptionError("prune_rounds", "must be in 1..100");
-  if (max_iterations < 1 || max_iterations > 100000) throw OptionError("max_iterations", "must be in 1..100000");
-  if (!(function_tolerance >= 0 && function_tolerance <= 1))
-    throw OptionError("function_tolerance", "must be in [0, 1]");
-  if (threads < 0 || threads > 1024) throw OptionError("threads", "must be in 0..1024 (0: hardware concurrency)");
+  CheckSpecs(*this);  // every field's range is in Describe; nothing here involves two fields
 }
 
 namespace {

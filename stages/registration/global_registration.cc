@@ -3,7 +3,7 @@
 // - correspondences: the most distinctive FPFH of each cloud (Rusu et al. IROS 2008), nearest
 //   neighbours by an exact FLANN kd-tree in the descriptors' principal axes, mutual filter;
 // - RANSAC (Fischler & Bolles 1981) over 3-point samples: a spread test, the edge-length pre-check
-//   (Open3D's CorrespondenceCheckerBasedOnEdgeLength, seed 002's rigid check: a rigid motion keeps
+//   (as Open3D's CorrespondenceCheckerBasedOnEdgeLength; a rigid motion keeps
 //   distances), an Umeyama fit (1991) whose three residuals must be inliers (Open3D's distance
 //   checker), the inlier count on a preview subset with Capel's bail-out (BMVC 2005), then the MSAC
 //   cost (Torr & Zisserman 2000) on all correspondences; hypotheses near the most inliers are
@@ -43,15 +43,7 @@ void GlobalOptions::Describe(OptionVisitor& v) {
 }
 
 void GlobalOptions::Check() const {
-  if (!(distinctive_fraction >= 0.01 && distinctive_fraction <= 1))
-    throw OptionError("distinctive_fraction", "must be in [0.01, 1] (fraction of the points)");
-  if (max_iterations < 1 || max_iterations > 10000000)
-    throw OptionError("max_iterations", "must be in 1..10000000 (samples)");
-  if (!(confidence >= 0.5 && confidence <= 0.999999)) throw OptionError("confidence", "must be in [0.5, 0.999999]");
-  if (!(distance_factor >= 0.1 && distance_factor <= 100))
-    throw OptionError("distance_factor", "must be in [0.1, 100] (multiple of the voxel size)");
-  if (!(edge_similarity >= 0 && edge_similarity <= 1)) throw OptionError("edge_similarity", "must be in [0, 1]");
-  if (min_inliers < 3 || min_inliers > 1000000) throw OptionError("min_inliers", "must be in 3..1000000");
+  CheckSpecs(*this);
 }
 
 namespace {

@@ -6,7 +6,7 @@
 //     intensity linearised on p's tangent plane: d_p lies in that plane, so d_p . (f(Tq) - p) =
 //     d_p . (Tq - p) for the projection f; E = (1 - delta) E_C + delta E_G, i.e. rows weighted
 //     sqrt(1 - delta) and sqrt(delta).
-// Coloured ICP uses the photometric rows at the finest level only (seed 002's "rough and precise"):
+// Coloured ICP uses the photometric rows at the finest level only (rough alignment first, precise last):
 // the coarse levels bring the clouds together with geometry, because far from convergence the
 // linearised intensity points to the wrong period of a repetitive texture (a 10 cm / 5 degree start
 // on the test's sinusoidal room ends 30 cm off with colour at every level).
@@ -49,8 +49,7 @@ void IcpOptions::Describe(OptionVisitor& v) {
 }
 
 void IcpOptions::Check() const {
-  if (method != "point_to_plane" && method != "coloured")
-    throw OptionError("method", "must be 'point_to_plane' or 'coloured'");
+  CheckSpecs(*this);
   if (voxel_levels.empty()) throw OptionError("voxel_levels", "needs at least one voxel size (m)");
   for (size_t k = 0; k < voxel_levels.size(); ++k) {
     if (!(voxel_levels[k] > 0 && std::isfinite(voxel_levels[k])))
@@ -60,9 +59,7 @@ void IcpOptions::Check() const {
   }
   if (max_iterations < 1) throw OptionError("max_iterations", "must be >= 1");
   if (!(max_correspondence_factor > 0)) throw OptionError("max_correspondence_factor", "must be > 0");
-  if (!(lambda_geometric >= 0 && lambda_geometric <= 1)) throw OptionError("lambda_geometric", "must be in [0, 1]");
   if (!(convergence > 0)) throw OptionError("convergence", "must be > 0 (m and rad)");
-  if (!(min_fitness >= 0 && min_fitness <= 1)) throw OptionError("min_fitness", "must be in [0, 1]");
   if (!(max_rmse > 0)) throw OptionError("max_rmse", "must be > 0 (m)");
 }
 

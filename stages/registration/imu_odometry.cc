@@ -28,11 +28,9 @@ void ImuOptions::Describe(OptionVisitor& v) {
 }
 
 void ImuOptions::Check() const {
+  CheckSpecs(*this);
   filter.Check();
   noise.Check();
-  if (!(velocity_span >= 0.01 && velocity_span <= 10)) throw OptionError("velocity_span", "must be in [0.01, 10] (s)");
-  if (!(accel_bias_sigma >= 0 && accel_bias_sigma <= 10))
-    throw OptionError("accel_bias_sigma", "must be in [0, 10] (m/s^2)");
   if (!(first_calibration >= 0.05)) throw OptionError("first_calibration", "must be >= 0.05 (s)");
   if (!(recalibrate_every >= 0.05)) throw OptionError("recalibrate_every", "must be >= 0.05 (s)");
 }

@@ -1,4 +1,4 @@
-// IMU odometry for the registration stage (seed 002, issue 8): the session's IMU samples filtered
+// IMU odometry for the registration stage, a third estimate beside 2D and 3D: the session's IMU samples filtered
 // (imu_filter.h), calibrated from the visual odometry of the frames already registered (gyro bias and
 // gravity per window, imu_calibration.h; recalibrated every `window` seconds of reliable pairs), and
 // turned into a relative camera pose with covariance for any frame pair by preintegration

@@ -4,7 +4,7 @@
 //   rotation  R(b) = R(a) Exp((w(a) + w(b)) / 2 dt - b_g dt)          (midpoint rule on SO(3))
 //   world acceleration  acc(t) = R_world_imu(t) (f(t) - b_a) + g
 //   r(b) = r(a) + v(a) dt + dt^2 (2 acc(a) + acc(b)) / 6,  v(b) = v(a) + dt (acc(a) + acc(b)) / 2
-// which is seed 000's r_C = r_L + v_L dt + 1/2 a dt^2, v_C = v_L + a dt with the acceleration
+// which is the constant-acceleration r_C = r_L + v_L dt + 1/2 a dt^2, v_C = v_L + a dt with the acceleration
 // varying linearly over the step instead of held constant.
 //
 // Lever arm: the accelerometer measures the acceleration of the IMU's own origin, so integrating it

@@ -1,4 +1,4 @@
-// Predicting the relative camera motion between two frames from IMU samples (seed 000):
+// Predicting the relative camera motion between two frames from IMU samples by dead reckoning:
 //   theta_C = theta_L + omega dt,   v_C = v_L + a dt,   r_C = r_L + v_L dt + 1/2 a dt^2,
 // with gyro integration of the rotation (bias-corrected) and the accelerometer's specific force
 // rotated into the world and gravity added back. With an accelerometer only (TUM's

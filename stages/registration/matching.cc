@@ -1,7 +1,7 @@
 // Hamming matching of rBRIEF descriptors. Both matchers scan candidate pairs (i, j) in increasing i
 // and keep, in the same pass, the best and second-best distance of every row i and the best row of
 // every column j, so the ratio test and the mutual check cost no second scan. The window matcher only
-// differs in which pairs it visits: those whose predicted position (seed 000: rotate, translate and
+// differs in which pairs it visits: those whose predicted position (rotate, translate and
 // project each feature with its depth, u = fx x / z + cx, v = fy y / z + cy) lies within the radius.
 #include "stages/registration/matching.h"
 
@@ -24,7 +24,7 @@ void MatchOptions::Describe(OptionVisitor& v) {
 }
 
 void MatchOptions::Check() const {
-  if (max_distance < 1 || max_distance > 128) throw OptionError("max_distance", "must be in 1..128 (bits)");
+  CheckSpecs(*this);
   if (!(ratio > 0 && ratio <= 1)) throw OptionError("ratio", "must be in (0, 1]");
   if (!(window_radius > 0)) throw OptionError("window_radius", "must be > 0 (px)");
   if (min_matches < 3) throw OptionError("min_matches", "must be >= 3");

@@ -1,5 +1,5 @@
 // Binary descriptor matching between two frames: brute force, or within a window around the
-// position a predicted relative pose gives each feature (seed 000).
+// position a predicted relative pose gives each feature (few candidates, so few false matches).
 #pragma once
 
 #include <Eigen/Geometry>

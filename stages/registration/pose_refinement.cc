@@ -2,14 +2,10 @@
 
 #include <cmath>
 
+#include "pipeline/core/rigid.h"
+
 namespace recon {
 namespace {
-
-Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d s;
-  s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return s;
-}
 
 // SE(3) exponential of (rho, phi), first-order in the coupling (enough for small GN steps).
 Eigen::Isometry3d Exp(const Eigen::Matrix<double, 6, 1>& d) {

@@ -14,12 +14,6 @@ double MsSince(std::chrono::steady_clock::time_point t0) {
 
 }  // namespace
 
-double RotationDeg(const Eigen::Isometry3d& T) {
-  return Eigen::AngleAxisd(T.linear()).angle() * 180.0 / M_PI;
-}
-
-double TranslationM(const Eigen::Isometry3d& T) { return T.translation().norm(); }
-
 Register2DResult Register2D(const FrameFeatures& fi, const FrameFeatures& fj, const Intrinsics& K,
                             const std::optional<PosePrediction>& prediction, bool use_window,
                             const MatchOptions& match, const RansacOptions& ransac, const RefineOptions& refine,

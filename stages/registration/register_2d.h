@@ -9,6 +9,7 @@
 #include <string>
 
 #include "pipeline/core/edge.h"
+#include "pipeline/core/rigid.h"
 #include "stages/features/orb_features.h"
 #include "stages/registration/matching.h"
 #include "stages/registration/pose_refinement.h"
@@ -35,9 +36,5 @@ Register2DResult Register2D(const FrameFeatures& fi, const FrameFeatures& fj, co
                             const std::optional<PosePrediction>& prediction, bool use_window,
                             const MatchOptions& match, const RansacOptions& ransac, const RefineOptions& refine,
                             uint64_t seed);
-
-// Rotation angle (deg) and translation (m) of a relative transform, for diagnostics and checks.
-double RotationDeg(const Eigen::Isometry3d& T);
-double TranslationM(const Eigen::Isometry3d& T);
 
 }  // namespace recon

@@ -73,7 +73,7 @@ void RegistrationOptions::Describe(OptionVisitor& v) {
           Range(1, 1e6).Doc("agreeing pairs needed to calibrate; fewer: factor 1"));
 }
 
-void RegistrationOptions::Check() const {}
+void RegistrationOptions::Check() const { CheckSpecs(*this); }
 
 RegistrationStage::RegistrationStage(RunContext* ctx, const SessionInfo& session, const FeaturesStage& features,
                                      const CloudStage& clouds, const RegistrationOptions& options,

@@ -3,7 +3,7 @@
 // A pair's cache key holds its two feature keys, the options and the prediction it started from, so
 // a pair is recomputed exactly when something it depends on changed.
 //
-// With fusion (registration.fusion, seed 002's three-way system) each pair's 2D and 3D estimates and
+// With fusion (registration.fusion: three independent estimates voting) each pair's 2D and 3D estimates and
 // the IMU's (ImuOdometry: preintegration from the chain's state, calibrated from the chain itself)
 // go through the trust vote (stages/imu/trust_vote.h); the chain follows the vote, and a pair that
 // vision cannot measure is bridged by a `broken` edge carrying the IMU's estimate and covariance.

@@ -1,4 +1,4 @@
-// RANSAC over 3-point samples (Fischler & Bolles 1981) with the seed 002 pairwise-distance
+// RANSAC over 3-point samples (Fischler & Bolles 1981) with the pairwise-distance (rigidity)
 // pre-check, Umeyama (1991) minimal fits, a two-sided inlier test (3D distance scaled by the depth
 // noise model, and reprojection into frame i), the adaptive sample count of Hartley & Zisserman
 // (eq. 4.18), and a refit on all inliers weighted by the depth noise.
@@ -13,6 +13,7 @@
 #include <random>
 
 #include "pipeline/core/random.h"
+#include "pipeline/core/rigid.h"
 
 namespace recon {
 
@@ -35,21 +36,7 @@ void RansacOptions::Describe(OptionVisitor& v) {
 }
 
 void RansacOptions::Check() const {
-  if (!(confidence >= 0.5 && confidence <= 0.999999)) throw OptionError("confidence", "must be in [0.5, 0.999999]");
-  if (max_iterations < 1 || max_iterations > 1000000)
-    throw OptionError("max_iterations", "must be in 1..1000000 (samples)");
-  if (!(precheck_tolerance >= 0 && precheck_tolerance <= 1))
-    throw OptionError("precheck_tolerance", "must be in [0, 1] (m)");
-  if (!(precheck_relative >= 0 && precheck_relative <= 1))
-    throw OptionError("precheck_relative", "must be in [0, 1] (fraction of the distance)");
-  if (!(min_sample_spread >= 0 && min_sample_spread <= 10))
-    throw OptionError("min_sample_spread", "must be in [0, 10] (m)");
-  if (!(inlier_distance >= 1e-4 && inlier_distance <= 10))
-    throw OptionError("inlier_distance", "must be in [0.0001, 10] (m)");
-  if (!(inlier_reprojection >= 0.1 && inlier_reprojection <= 1000))
-    throw OptionError("inlier_reprojection", "must be in [0.1, 1000] (px)");
-  if (min_inliers < 3 || min_inliers > 1000000) throw OptionError("min_inliers", "must be in 3..1000000");
-  if (refit_rounds < 0 || refit_rounds > 100) throw OptionError("refit_rounds", "must be in 0..100");
+  CheckSpecs(*this);
 }
 
 bool PairwiseDistancesAgree(const Eigen::Vector3d a[3], const Eigen::Vector3d b[3], double tolerance,
@@ -72,12 +59,6 @@ namespace {
 double ResidualVariance(const Correspondence& c) {
   const double si = KinectDepthSigma(c.p_i.z()), sj = KinectDepthSigma(c.p_j.z());
   return si * si + sj * sj;
-}
-
-Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d s;
-  s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return s;
 }
 
 

@@ -1,5 +1,5 @@
 // Robust rigid alignment of 3D-3D correspondences: RANSAC over 3-point samples with the pairwise
-// distance pre-check of seed 002 (a rigid motion keeps distances, so a sample whose three distances
+// distance pre-check (a rigid motion keeps distances, so a sample whose three distances
 // differ between the frames is rejected before any fit), Umeyama fits (Eigen::umeyama), inliers by 3D
 // distance and reprojection error, adaptive iteration count, and a refit on all inliers.
 #pragma once
@@ -52,7 +52,7 @@ struct RigidFit {
   int rejected_by_precheck = 0;        // samples rejected before fitting
 };
 
-// The seed 002 pre-check: the three pairwise distances of sample (a0, a1, a2) in frame i agree with
+// The rigidity pre-check: the three pairwise distances of sample (a0, a1, a2) in frame i agree with
 // those of (b0, b1, b2) in frame j within tolerance + relative * distance.
 bool PairwiseDistancesAgree(const Eigen::Vector3d a[3], const Eigen::Vector3d b[3], double tolerance, double relative);
 

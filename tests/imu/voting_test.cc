@@ -1,4 +1,4 @@
-// Tests of the trust vote (seed 002): one test per rule, and the information-weighted fusion.
+// Tests of the trust vote: one test per rule, and the information-weighted fusion.
 #include <gtest/gtest.h>
 
 #include <cmath>

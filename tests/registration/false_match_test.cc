@@ -1,5 +1,5 @@
 // False-match rates on a synthetic session with IMU (exact ground truth): predicted-window matching
-// against brute force, before and after RANSAC (seed 000's claim: 0% false matches with prediction).
+// against brute force, before and after RANSAC (the claim: no false matches with prediction).
 #include <gtest/gtest.h>
 
 #include <cstdio>

@@ -1,5 +1,5 @@
 // Matching on real TUM pairs judged against the ground truth, shared by matching_test.cc (fr1/desk of
-// sample_data) and matching_teddy_test.cc (fr3/teddy of ../shared, label shared): seed 000's claim
+// sample_data) and matching_teddy_test.cc (fr3/teddy of ../shared, label shared): the claim
 // that the predicted window keeps the true matches and drops the false ones.
 #pragma once
 

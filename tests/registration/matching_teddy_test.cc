@@ -1,5 +1,5 @@
 // Matching on real TUM fr3/teddy pairs of ../shared (label shared), checked against the ground-truth
-// poses (seed 000's claim: the predicted window keeps the true matches and drops the false ones).
+// poses (the claim: the predicted window keeps the true matches and drops the false ones).
 #include <gtest/gtest.h>
 
 #include <string>

@@ -1,5 +1,5 @@
 // Matching on the real TUM fr1/desk pairs of sample_data checked against the ground-truth poses
-// (seed 000's claim: the predicted window keeps the true matches and drops the false ones; the
+// (the claim: the predicted window keeps the true matches and drops the false ones; the
 // fr3/teddy pairs are matching_teddy_test.cc, label shared), and the options on constructed
 // descriptors whose distances are known exactly.
 #include <gtest/gtest.h>
