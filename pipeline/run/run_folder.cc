@@ -82,6 +82,15 @@ std::string TempStem(const std::string& name, const char* suffix) {
   return stem;
 }
 
+// run.json's "started" (ISO 8601, so that strings compare as times), or empty.
+std::string StartedOf(const fs::path& manifest) {
+  const auto text = TryReadFile(manifest);
+  if (!text) return "";
+  const nlohmann::json j = nlohmann::json::parse(*text, nullptr, false);
+  if (!j.is_object() || !j.contains("started") || !j["started"].is_string()) return "";
+  return j["started"].get<std::string>();
+}
+
 }  // namespace
 
 void CheckRunName(const std::string& name) {
@@ -102,19 +111,6 @@ bool IsFailedRunDir(const fs::path& dir) {
   std::error_code ec;
   return fs::is_regular_file(dir / kFailedManifestName, ec) && !fs::exists(dir / "run.json", ec);
 }
-
-namespace {
-
-// run.json's "started" (ISO 8601, so that strings compare as times), or empty.
-std::string StartedOf(const fs::path& manifest) {
-  const auto text = TryReadFile(manifest);
-  if (!text) return "";
-  const nlohmann::json j = nlohmann::json::parse(*text, nullptr, false);
-  if (!j.is_object() || !j.contains("started") || !j["started"].is_string()) return "";
-  return j["started"].get<std::string>();
-}
-
-}  // namespace
 
 std::optional<fs::path> LatestFailure(const fs::path& run_dir) {
   std::error_code ec;

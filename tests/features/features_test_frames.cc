@@ -8,22 +8,14 @@
 #include <fstream>
 #include <sstream>
 
+#include "stages/decode/sensor_presets.h"
 #include "tests/support/test_support.h"
 
 namespace recon::test {
 
-Intrinsics TumFr1() {
-  Intrinsics K;
-  K.fx = 517.3, K.fy = 516.5, K.cx = 318.6, K.cy = 255.3;
-  K.dist = {0.2624, -0.9531, -0.0054, 0.0026, 1.1633};
-  return K;
-}
+Intrinsics TumFr1() { return FindSensorPreset("tum_fr1")->intrinsics; }
 
-Intrinsics TumFr3() {
-  Intrinsics K;
-  K.fx = 535.4, K.fy = 539.2, K.cx = 320.1, K.cy = 247.6;
-  return K;
-}
+Intrinsics TumFr3() { return FindSensorPreset("tum_fr3")->intrinsics; }
 
 std::filesystem::path DeskDir() { return SampleDataDir() / "rgbd_dataset_freiburg1_desk_9frames"; }
 std::filesystem::path CabinetDir() { return SampleDataDir() / "rgbd_dataset_freiburg3_cabinet_keyframes"; }

@@ -1,5 +1,5 @@
 recon_add_test(matching_test SOURCES matching_test.cc matching_support.cc
-  DEPS stage_registration_core recon_eval opencv_imgcodecs opencv_imgproc opencv_calib3d)
+  DEPS stage_registration_core stage_decode recon_eval opencv_imgcodecs opencv_imgproc opencv_calib3d)
 recon_add_test(ransac_test SOURCES rigid_ransac_test.cc imu_prediction_test.cc DEPS stage_registration_core recon_synth)
 recon_add_test(register_2d_test SOURCES register_2d_test.cc pose_refinement_test.cc DEPS stage_registration)
 recon_add_test(false_match_test SOURCES false_match_test.cc DEPS stage_registration_core stage_depth_filter_core recon_synth)
@@ -11,4 +11,4 @@ recon_add_test(combine_calibration_test SOURCES combine_calibration_test.cc DEPS
 # Matching and global registration on fr3/teddy against its ground truth (label shared: only with ../shared).
 recon_add_shared_test(registration_shared_test
   SOURCES matching_teddy_test.cc matching_support.cc global_registration_teddy_test.cc global_registration_support.cc
-  DEPS stage_registration_core stage_registration_3d recon_eval opencv_imgcodecs opencv_imgproc opencv_calib3d)
+  DEPS stage_registration_core stage_registration_3d stage_decode recon_eval opencv_imgcodecs opencv_imgproc opencv_calib3d)

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "pipeline/core/trajectory_io.h"
+#include "stages/decode/sensor_presets.h"
 #include "tests/registration/matching_support.h"
 #include "tests/support/test_support.h"
 
@@ -13,11 +14,7 @@ namespace recon {
 namespace {
 
 // TUM fr3 (the teddy images are already undistorted).
-Intrinsics TeddyIntrinsics() {
-  Intrinsics K;
-  K.fx = 535.4, K.fy = 539.2, K.cx = 320.1, K.cy = 247.6;
-  return K;
-}
+Intrinsics TeddyIntrinsics() { return FindSensorPreset("tum_fr3")->intrinsics; }
 
 // Nine consecutive pairs spread over the sequence (rows 10-11, 30-31, ..., 170-171 of
 // associations.txt), predicted with the raw ground truth and judged against the corrected one.

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "pipeline/core/trajectory_io.h"
+#include "stages/decode/sensor_presets.h"
 #include "stages/registration/matching.h"
 #include "tests/registration/matching_support.h"
 #include "tests/support/test_support.h"
@@ -17,19 +18,10 @@ namespace recon {
 namespace {
 
 // Any 640 x 480 pinhole: TUM fr3's.
-Intrinsics Fr3Intrinsics() {
-  Intrinsics K;
-  K.fx = 535.4, K.fy = 539.2, K.cx = 320.1, K.cy = 247.6;
-  return K;
-}
+Intrinsics Fr3Intrinsics() { return FindSensorPreset("tum_fr3")->intrinsics; }
 
 // TUM fr1 (Kinect): the desk images are distorted, and undistorted on loading.
-Intrinsics DeskIntrinsics() {
-  Intrinsics K;
-  K.fx = 517.3, K.fy = 516.5, K.cx = 318.6, K.cy = 255.3;
-  K.dist = {0.2624, -0.9531, -0.0054, 0.0026, 1.1633};
-  return K;
-}
+Intrinsics DeskIntrinsics() { return FindSensorPreset("tum_fr1")->intrinsics; }
 
 // The eight consecutive pairs of the nine desk frames (rgb.txt with depth.txt), predicted with the
 // raw ground truth and judged against the corrected one. Teddy's limits (PairLimits' defaults, 1%
