@@ -25,6 +25,6 @@ add_subdirectory(compare)
 
 recon_add_test(decode_test SOURCES decode/session_reader_test.cc decode/decode_stage_test.cc
   DEPS stage_decode stage_depth_filter opencv_imgcodecs)
-recon_add_test(run_test SOURCES run/pipeline_config_test.cc DEPS recon_pipeline yaml-cpp)
+recon_add_test(run_test SOURCES run/pipeline_config_test.cc run/add_stage_test.cc DEPS recon_pipeline recon_test_support yaml-cpp)
 add_subdirectory(report)
 add_subdirectory(scripts)

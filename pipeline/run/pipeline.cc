@@ -12,14 +12,7 @@
 #include "pipeline/run/context.h"
 #include "pipeline/run/run_folder.h"
 #include "pipeline/run/run_manifest.h"
-#include "stages/decode/decode_stage.h"
-#include "stages/depth_filter/depth_filter_stage.h"
-#include "stages/export/export_stage.h"
-#include "stages/features/cloud_stage.h"
-#include "stages/features/features_stage.h"
-#include "stages/loop_closure/loop_closure_stage.h"
-#include "stages/optimisation/optimisation_stage.h"
-#include "stages/registration/registration_stage.h"
+#include "pipeline/run/stage_table.h"
 #include "pipeline/core/trajectory_io.h"
 #include "pipeline/eval/edge_metrics.h"
 
@@ -35,76 +28,12 @@ std::string NowIso8601() {
   return buf;
 }
 
-void CheckStageName(const std::string& name, const char* flag) {
-  for (const std::string& s : StageNames())
+void CheckStageName(const std::vector<std::string>& names, const std::string& name, const char* flag) {
+  for (const std::string& s : names)
     if (s == name) return;
   std::string list;
-  for (const std::string& s : StageNames()) list += (list.empty() ? "" : ", ") + s;
+  for (const std::string& s : names) list += (list.empty() ? "" : ", ") + s;
   throw UsageError(fmt::format("{} {}: unknown stage (stages: {})", flag, name, list));
-}
-
-nlohmann::json SessionToJson(const SessionInfo& s, const Intrinsics& decoded) {
-  const Intrinsics& k = s.intrinsics;
-  return {{"path", s.dir.string()},
-          {"name", s.name},
-          {"format", s.format},
-          {"frames", s.frames.size()},
-          {"rgb_listed", s.rgb_listed},
-          {"depth_listed", s.depth_listed},
-          {"intrinsics",
-           {{"width", k.width}, {"height", k.height}, {"fx", k.fx}, {"fy", k.fy}, {"cx", k.cx}, {"cy", k.cy},
-            {"dist", k.dist}}},
-          {"decoded_intrinsics_distortion_free", !decoded.HasDistortion()},
-          {"intrinsics_source", s.intrinsics_source},
-          {"depth_scale", s.depth_scale},
-          {"imu", s.imu_file.empty() ? nlohmann::json(nullptr)
-                                     : nlohmann::json{{"file", s.imu_file},
-                                                      {"samples", s.imu.size()},
-                                                      {"gyro", s.imu_has_gyro}}},
-          {"groundtruth", s.groundtruth_file.empty() ? nlohmann::json(nullptr) : nlohmann::json(s.groundtruth_file)}};
-}
-
-// trajectory.txt (TUM) and edges.json (every registered pair), written atomically.
-void WriteTrajectoryOutputs(const std::filesystem::path& run_dir, const std::vector<StampedPose>& trajectory,
-                            const std::vector<Edge>& edges, nlohmann::json* m) {
-  CreateDirectories(run_dir);
-  // trajectory.txt is the best estimate so far (the optimisation stage overwrites it); odometry.txt
-  // stays the odometry chain.
-  WriteFileAtomic(run_dir / "trajectory.txt", FormatTumTrajectory(trajectory));
-  WriteFileAtomic(run_dir / "odometry.txt", FormatTumTrajectory(trajectory));
-  (*m)["outputs"]["odometry"] = "odometry.txt";
-  nlohmann::json list = nlohmann::json::array();
-  for (const Edge& e : edges) list.push_back(EdgeToJson(e));
-  WriteFileAtomic(run_dir / "edges.json", list.dump(1) + "\n");
-  (*m)["outputs"]["trajectory"] = "trajectory.txt";
-  (*m)["outputs"]["edges"] = "edges.json";
-}
-
-// loops.json: the keyframes, every candidate with its verdict, and the accepted loops.
-void WriteLoopOutputs(const std::filesystem::path& run_dir, const LoopClosureStage& lc, nlohmann::json* m) {
-  nlohmann::json loops = nlohmann::json::array();
-  for (const LoopRecord& l : lc.loops()) {
-    nlohmann::json j = EdgeToJson(l.edge);
-    j["sources"] = l.sources;
-    j["bow_score"] = l.bow_score;
-    loops.push_back(j);
-  }
-  const nlohmann::json out = {{"keyframes", lc.keyframes()}, {"loops", loops}, {"candidates", lc.candidates()}};
-  WriteFileAtomic(run_dir / "loops.json", out.dump(1) + "\n");
-  (*m)["outputs"]["loops"] = "loops.json";
-}
-
-// The optimised trajectory (trajectory.txt), and the pose graph as g2o text and JSON.
-void WriteGraphOutputs(const std::filesystem::path& run_dir, const OptimisationStage& opt, nlohmann::json* m) {
-  WriteFileAtomic(run_dir / "trajectory.txt", FormatTumTrajectory(opt.Trajectory()));
-  WriteFileAtomic(run_dir / "pose_graph.g2o", WriteG2o(opt.graph()));
-  WriteFileAtomic(run_dir / "pose_graph_initial.g2o", WriteG2o(opt.initial_graph()));
-  nlohmann::json j = PoseGraphToJson(opt.graph());
-  j["summary"] = opt.summary();
-  WriteFileAtomic(run_dir / "pose_graph.json", j.dump(1) + "\n");
-  (*m)["outputs"]["pose_graph_g2o"] = "pose_graph.g2o";
-  (*m)["outputs"]["pose_graph_initial_g2o"] = "pose_graph_initial.g2o";
-  (*m)["outputs"]["pose_graph"] = "pose_graph.json";
 }
 
 // The odometry-only trajectory's ATE (run.json "metrics_odometry"), to compare with the optimised one.
@@ -165,34 +94,29 @@ void Evaluate(const SessionInfo& session, const std::vector<StampedPose>& trajec
 
 }  // namespace
 
-nlohmann::json StageSections() {
-  // The config sections whose options enter each stage's cache keys (run.json "stage_sections").
-  return {{"decode", {"decode"}},
-          {"depth_filter", {"depth_filter"}},
-          {"features", {"features"}},
-          {"features_3d", {"cloud"}},
-          {"registration", {"registration", "matching", "ransac", "global", "icp", "imu", "imu_calibration", "vote"}},
-          {"vocabulary", {"vocabulary"}},
-          {"loop_closure", {"loop_closure", "registration", "matching", "ransac", "global", "icp"}},
-          {"optimisation", {"optimisation"}},
-          {"export", {"export", "tsdf", "mesh", "gltf", "octomap", "occupancy"}}};
-}
+nlohmann::json StageSections() { return StageSectionsOf(DefaultStages()); }
 
 const std::vector<std::string>& StageNames() {
-  static const std::vector<std::string> names = {"decode",       "depth_filter", "features",     "features_3d",
-                                                 "registration", "vocabulary",   "loop_closure", "optimisation",
-                                                 "export"};
+  static const std::vector<std::string> names = StageNamesOf(DefaultStages());
   return names;
 }
 
 RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const ConfigLoader& loader, Logger* log) {
-  if (!req.until.empty()) CheckStageName(req.until, "--until");
+  return RunPipeline(req, cfg, loader, log, DefaultStages());
+}
+
+RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const ConfigLoader& loader, Logger* log,
+                      const StageTable& stages) {
+  const std::vector<std::string> names = StageNamesOf(stages);
+  if (!req.until.empty()) CheckStageName(names, req.until, "--until");
   for (const std::string& f : req.force)
-    if (f != "all") CheckStageName(f, "--force");
+    if (f != "all") CheckStageName(names, f, "--force");
   const auto start = std::chrono::steady_clock::now();
 
   // The session is read first: a missing folder is a bad-input error before anything is created.
-  SessionInfo session = ReadSession(req.session, cfg.decode);
+  StageResults results;
+  results.session = ReadSession(req.session, cfg.decode);
+  const SessionInfo& session = results.session;
   const std::string name = req.name.empty() ? session.name : req.name;
   CheckRunName(name);
 
@@ -209,7 +133,7 @@ RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const Co
   m = {{"recon_version", kReconVersion}, {"run", name}, {"started", NowIso8601()}, {"status", "running"},
        {"threads", ctx.threads()}, {"until", req.until}, {"config", loader.ToJson()},
        {"work_dir", std::filesystem::absolute(req.work_dir).lexically_normal().string()},
-       {"stage_sections", StageSections()}};
+       {"stage_sections", StageSectionsOf(stages)}};
   log->Info("session {} ({} format, {} frames; intrinsics from {})", session.dir.string(), session.format,
             session.frames.size(), session.intrinsics_source);
 
@@ -235,15 +159,22 @@ RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const Co
     }
     return FormatStageTable(stats, seconds);
   };
-  auto stop_after = [&](const char* stage) { return req.until == stage; };
   auto finish_ok = [&]() {
     const std::string table = finish("ok");
     log->Info("stage summary:\n{}", table);
     log->Info("outputs in {}", result.run_dir.string());
     return result;
   };
+  // The stages in flow order up to --until; the trajectory is evaluated once it is final (after the
+  // last trajectory stage that runs).
+  size_t last = stages.size() - 1;
+  for (size_t i = 0; i < stages.size(); ++i)
+    if (stages[i].decl.name == req.until) last = i;
+  size_t evaluate_after = stages.size();
+  for (size_t i = 0; i <= last; ++i)
+    if (stages[i].trajectory) evaluate_after = i;
   // The stage under way, for the failure record.
-  std::string stage = "decode";
+  std::string stage = stages.front().decl.name;
   auto fail = [&](const std::string& message, int exit_code) {
     m["error"] = {{"message", message}, {"exit_code", exit_code}, {"stage", stage}};
     try {
@@ -255,57 +186,14 @@ RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const Co
   };
 
   try {
-    DecodeStage decode(&ctx, session, cfg.decode);
-    decode.Run();
-    m["session"] = SessionToJson(session, decode.intrinsics());
-    m["frames_used"] = decode.good_frames().size();
-    m["skipped_frames"] = nlohmann::json::array();
-    for (const auto& f : decode.skipped()) m["skipped_frames"].push_back({{"frame", f.label}, {"reason", f.reason}});
-    if (stop_after("decode")) return finish_ok();
-    stage = "depth_filter";
-    DepthFilterStage depth_filter(&ctx, decode, cfg.depth_filter);
-    depth_filter.Run();
-    if (stop_after("depth_filter")) return finish_ok();
-    stage = "features";
-    FeaturesStage features(&ctx, decode, depth_filter, cfg.features);
-    features.Run();
-    if (stop_after("features")) return finish_ok();
-    stage = "features_3d";
-    CloudStage clouds(&ctx, decode, depth_filter, cfg.cloud, RegistrationStage::Uses3d(cfg.registration));
-    clouds.Run();
-    if (stop_after("features_3d")) return finish_ok();
-    stage = "registration";
-    RegistrationStage registration(&ctx, session, features, clouds, cfg.registration, cfg.matching, cfg.ransac,
-                                   cfg.global, cfg.icp, cfg.fusion);
-    registration.Run();
-    WriteTrajectoryOutputs(out, registration.Trajectory(), registration.edges(), &m);
-    if (stop_after("registration")) {
-      Evaluate(session, registration.Trajectory(), registration.edges(), cfg, log, out, &m);
-      return finish_ok();
+    StageStep step{ctx, cfg, results, out, m};
+    for (size_t i = 0; i <= last; ++i) {
+      stage = stages[i].decl.name;
+      stages[i].run(step);
+      if (i != evaluate_after) continue;
+      if (results.optimisation) EvaluateOdometry(session, results.registration->trajectory, cfg, &m);
+      Evaluate(session, *results.Trajectory(), results.registration->edges, cfg, log, out, &m);
     }
-    stage = "loop_closure";
-    LoopClosureStage loop_closure(&ctx, session, features, clouds, registration, cfg.loop_closure, cfg.vocabulary,
-                                  cfg.registration, cfg.matching, cfg.ransac, cfg.global, cfg.icp);
-    loop_closure.Run();
-    WriteLoopOutputs(out, loop_closure, &m);
-    if (stop_after("vocabulary") || stop_after("loop_closure")) {
-      Evaluate(session, registration.Trajectory(), registration.edges(), cfg, log, out, &m);
-      return finish_ok();
-    }
-    stage = "optimisation";
-    OptimisationStage optimisation(&ctx, registration, loop_closure, cfg.optimisation);
-    optimisation.Run();
-    WriteGraphOutputs(out, optimisation, &m);
-    EvaluateOdometry(session, registration.Trajectory(), cfg, &m);
-    Evaluate(session, optimisation.Trajectory(), registration.edges(), cfg, log, out, &m);
-    if (stop_after("optimisation")) return finish_ok();
-    stage = "export";
-    std::map<size_t, StampedPose> poses;
-    const std::vector<StampedPose> final_trajectory = optimisation.Trajectory();
-    for (size_t k = 0; k < final_trajectory.size(); ++k) poses[registration.frames()[k]] = final_trajectory[k];
-    ExportStage exporter(&ctx, decode, depth_filter, poses, cfg.exporting);
-    exporter.Run(out);
-    for (const auto& item : exporter.outputs().items()) m["outputs"][item.key()] = item.value();
     return finish_ok();
   } catch (const Error& e) {
     fail(e.what(), static_cast<int>(e.code()));

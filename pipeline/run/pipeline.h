@@ -22,10 +22,13 @@ struct RunRequest {
   std::set<std::string> force;                // stages to recompute although cached ("all" = every stage)
 };
 
-// The stage names, in data-flow order.
+struct PipelineStage;  // pipeline/run/stage_table.h
+using StageTable = std::vector<PipelineStage>;
+
+// The stage names of DefaultStages(), in data-flow order.
 const std::vector<std::string>& StageNames();
 
-// For each stage, the config sections whose options are part of its cache keys.
+// For each stage of DefaultStages(), the config sections whose options are part of its cache keys.
 nlohmann::json StageSections();
 
 struct RunResult {
@@ -40,5 +43,9 @@ struct RunResult {
 // Throws UsageError for unknown stage names in until/force and for a bad run name.
 RunResult RunPipeline(const RunRequest& request, const PipelineConfig& config, const ConfigLoader& loader,
                       Logger* log);
+
+// The same with another stage table (DefaultStages() extended, as docs/architecture.md shows).
+RunResult RunPipeline(const RunRequest& request, const PipelineConfig& config, const ConfigLoader& loader,
+                      Logger* log, const StageTable& stages);
 
 }  // namespace recon

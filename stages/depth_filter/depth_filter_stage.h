@@ -39,4 +39,10 @@ class DepthFilterStage {
   std::unique_ptr<ItemStage<Result>> items_;
 };
 
+// What the per-frame stages after depth_filter read: decoded colour and filtered depth.
+struct FrameInputs {
+  const DecodeStage& decode;
+  const DepthFilterStage& depth;
+};
+
 }  // namespace recon

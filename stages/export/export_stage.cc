@@ -125,11 +125,10 @@ void ExportOptions::Describe(OptionVisitor& v) {
 
 void ExportOptions::Check() const { CheckSpecs(*this); }
 
-ExportStage::ExportStage(RunContext* ctx, const DecodeStage& decode, const DepthFilterStage& depth,
-                         std::map<size_t, StampedPose> trajectory, const ExportConfig& config)
-    : ctx_(ctx), decode_(&decode), depth_(&depth), config_(config) {
+ExportStage::ExportStage(RunContext* ctx, const ExportInputs& in, const ExportConfig& config)
+    : ctx_(ctx), decode_(&in.decode), depth_(&in.depth), config_(config) {
   size_t k = 0;
-  for (const auto& [index, pose] : trajectory)
+  for (const auto& [index, pose] : in.trajectory)
     if (k++ % static_cast<size_t>(config.export_options.frame_stride) == 0)
       frames_.push_back({index, pose.world_from_cam});
 }

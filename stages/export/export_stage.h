@@ -47,14 +47,18 @@ struct ExportConfig {
   OccupancyGridOptions occupancy;
 };
 
+struct ExportInputs {
+  const DecodeStage& decode;
+  const DepthFilterStage& depth;
+  std::map<size_t, StampedPose> trajectory;  // world_from_cam of the frames to fuse (session frame index -> pose)
+};
+
 class ExportStage {
  public:
   static constexpr const char* kName = "export";
   static constexpr int kVersion = 1;
 
-  // `trajectory`: world_from_cam of the frames to fuse (session frame index -> pose).
-  ExportStage(RunContext* ctx, const DecodeStage& decode, const DepthFilterStage& depth,
-              std::map<size_t, StampedPose> trajectory, const ExportConfig& config);
+  ExportStage(RunContext* ctx, const ExportInputs& in, const ExportConfig& config);
 
   // Computes or loads each enabled artefact and writes its files into `out_dir`.
   void Run(const std::filesystem::path& out_dir);

@@ -8,9 +8,12 @@
 
 namespace recon {
 
-CloudStage::CloudStage(RunContext* ctx, const DecodeStage& decode, const DepthFilterStage& depth,
-                       const CloudOptions& options, bool enabled)
-    : decode_(&decode), depth_(&depth), options_(options) {
+CloudStage::CloudStage(RunContext* ctx, const FrameInputs& in, const CloudStageConfig& config)
+    : decode_(&in.decode), depth_(&in.depth), options_(config.cloud) {
+  const DecodeStage& decode = in.decode;
+  const DepthFilterStage& depth = in.depth;
+  const CloudOptions& options = config.cloud;
+  const bool enabled = config.needed;
   ItemStageDef<CloudFeatures> def;
   def.stage = kName;
   def.version = kVersion;

@@ -14,13 +14,19 @@
 
 namespace recon {
 
+// The 3D features' options, and whether registration needs them at all (registration.mode 2d does not:
+// then the stage has no items).
+struct CloudStageConfig {
+  CloudOptions cloud;
+  bool needed = true;
+};
+
 class CloudStage {
  public:
   static constexpr const char* kName = "features_3d";
   static constexpr int kVersion = 2;  // 2: FPFH on demand (blob v2)
 
-  CloudStage(RunContext* ctx, const DecodeStage& decode, const DepthFilterStage& depth, const CloudOptions& options,
-             bool enabled);
+  CloudStage(RunContext* ctx, const FrameInputs& in, const CloudStageConfig& config);
 
   void Run();
 

@@ -11,10 +11,11 @@ std::string IntrinsicsKeyText(const Intrinsics& k) {
                      k.height, k.fx, k.fy, k.cx, k.cy, k.dist[0], k.dist[1], k.dist[2], k.dist[3], k.dist[4]);
 }
 
-FeaturesStage::FeaturesStage(RunContext* ctx, const DecodeStage& decode, const DepthFilterStage& depth,
-                             const OrbOptions& options)
-    : decode_(&decode), depth_(&depth), options_(options), intrinsics_(decode.intrinsics()),
-      frames_(decode.good_frames()) {
+FeaturesStage::FeaturesStage(RunContext* ctx, const FrameInputs& in, const OrbOptions& options)
+    : decode_(&in.decode), depth_(&in.depth), options_(options), intrinsics_(in.decode.intrinsics()),
+      frames_(in.decode.good_frames()) {
+  const DecodeStage& decode = in.decode;
+  const DepthFilterStage& depth = in.depth;
   ItemStageDef<FrameFeatures> def;
   def.stage = kName;
   def.version = kVersion;

@@ -18,7 +18,7 @@ class FeaturesStage {
   static constexpr const char* kName = "features";
   static constexpr int kVersion = 1;
 
-  FeaturesStage(RunContext* ctx, const DecodeStage& decode, const DepthFilterStage& depth, const OrbOptions& options);
+  FeaturesStage(RunContext* ctx, const FrameInputs& in, const OrbOptions& options);
 
   void Run();
 

@@ -41,67 +41,67 @@ void LoopClosureOptions::Check() const {
   if (vocabulary.empty()) throw OptionError("vocabulary", "must be 'session' or a file path");
 }
 
-LoopClosureStage::LoopClosureStage(RunContext* ctx, const SessionInfo& session, const FeaturesStage& features,
-                                   const CloudStage& clouds, const RegistrationStage& registration,
-                                   const LoopClosureOptions& options, const VocabularyOptions& vocabulary,
-                                   const RegistrationOptions& reg_options, const MatchOptions& match,
-                                   const RansacOptions& ransac, const GlobalOptions& global, const IcpOptions& icp)
-    : ctx_(ctx), session_(&session), features_(&features), clouds_(&clouds), registration_(&registration),
-      options_(options), vocabulary_options_(vocabulary), reg_options_(reg_options), match_(match), ransac_(ransac),
-      global_(global), icp_(icp) {
+LoopClosureStage::LoopClosureStage(RunContext* ctx, const LoopClosureInputs& in, const LoopClosureConfig& config)
+    : ctx_(ctx), session_(&in.session), features_(&in.features), clouds_(&in.clouds),
+      odometry_(&in.odometry.trajectory), keyframes_(&in.keyframes.keyframes), vocabulary_(&in.keyframes.vocabulary),
+      options_(config.loop_closure), reg_options_(config.registration), match_(config.matching),
+      ransac_(config.ransac), global_(config.global), icp_(config.icp) {
   // Verification is stricter than odometry: a false loop bends the whole graph, a missed one costs little.
-  ransac_.min_inliers = std::max(ransac_.min_inliers, options.min_inliers);
-  icp_.min_fitness = std::max(icp_.min_fitness, options.min_fitness);
+  ransac_.min_inliers = std::max(ransac_.min_inliers, options_.min_inliers);
+  icp_.min_fitness = std::max(icp_.min_fitness, options_.min_fitness);
 }
 
-void LoopClosureStage::SelectKeyframes() {
-  const auto& frames = features_->frames();
-  keyframes_.clear();
-  keyframe_position_.clear();
-  path_length_.clear();
+Keyframes SelectKeyframes(const Odometry& odometry, const LoopClosureOptions& options) {
+  const std::vector<StampedPose>& poses = odometry.trajectory;
+  Keyframes out;
   double path = 0;
-  for (size_t k = 0; k < odometry_.size(); ++k) {
-    if (k > 0)
-      path += (odometry_[k].world_from_cam.translation() - odometry_[k - 1].world_from_cam.translation()).norm();
-    bool take = keyframes_.empty();
-    if (!take && options_.keyframe_every > 0) {
-      take = k % static_cast<size_t>(options_.keyframe_every) == 0;
+  for (size_t k = 0; k < poses.size(); ++k) {
+    if (k > 0) path += (poses[k].world_from_cam.translation() - poses[k - 1].world_from_cam.translation()).norm();
+    bool take = out.frames.empty();
+    if (!take && options.keyframe_every > 0) {
+      take = k % static_cast<size_t>(options.keyframe_every) == 0;
     } else if (!take) {
-      const Eigen::Isometry3d rel = odometry_[keyframe_position_.back()].world_from_cam.inverse() *
-                                    odometry_[k].world_from_cam;
-      take = rel.translation().norm() >= options_.keyframe_translation ||
-             RotationDeg(rel.linear()) >= options_.keyframe_rotation;
+      const Eigen::Isometry3d rel = poses[out.position.back()].world_from_cam.inverse() * poses[k].world_from_cam;
+      take = rel.translation().norm() >= options.keyframe_translation ||
+             RotationDeg(rel.linear()) >= options.keyframe_rotation;
     }
     if (!take) continue;
-    keyframes_.push_back(frames[k]);
-    keyframe_position_.push_back(k);
-    path_length_.push_back(path);
+    out.frames.push_back(odometry.frames[k]);
+    out.position.push_back(k);
+    out.path_length.push_back(path);
   }
+  return out;
 }
 
-Vocabulary LoopClosureStage::GetVocabulary() {
-  if (options_.vocabulary != "session") {
-    const std::string bytes = ReadInputFile(options_.vocabulary);
+KeyframeVocabulary RunVocabulary(RunContext* ctx, const VocabularyInputs& in, const VocabularyConfig& config) {
+  KeyframeVocabulary out;
+  out.keyframes = SelectKeyframes(in.odometry, config.loop_closure);
+  if (!config.loop_closure.enabled || out.keyframes.frames.size() < 2) return out;
+  const LoopClosureOptions& options = config.loop_closure;
+  const std::vector<size_t>& keyframes = out.keyframes.frames;
+  if (options.vocabulary != "session") {
+    const std::string bytes = ReadInputFile(options.vocabulary);
     Vocabulary v;
     std::string error;
     if (!Vocabulary::Deserialize(bytes, &v, &error))
-      throw InputError(options_.vocabulary + ": not a recon vocabulary file: " + error);
-    return v;
+      throw InputError(options.vocabulary + ": not a recon vocabulary file: " + error);
+    out.vocabulary = std::move(v);
+    return out;
   }
   // Trained on the session's own keyframes, cached as one item.
-  KeyBuilder kb("vocabulary", 1);
-  kb.Options(CanonicalOf(vocabulary_options_));
-  for (size_t f : keyframes_) kb.Input(fmt::format("kf{}", f), features_->key(f));
+  KeyBuilder kb(kVocabularyStageName, kVocabularyVersion);
+  kb.Options(CanonicalOf(config.vocabulary));
+  for (size_t f : keyframes) kb.Input(fmt::format("kf{}", f), in.features.key(f));
   const StageKey key = MakeKey(kb);
-  SequentialStats stats(ctx_, "vocabulary", 1);
+  SequentialStats stats(ctx, kVocabularyStageName, kVocabularyVersion);
   stats.Add(key.digest, "session vocabulary");
   const auto t0 = std::chrono::steady_clock::now();
   Vocabulary v = GetOrCompute<Vocabulary>(
-      ctx_, "vocabulary", 1, key,
+      ctx, kVocabularyStageName, kVocabularyVersion, key,
       [&]() {
-        std::vector<cv::Mat> descriptors(keyframes_.size());
-        ctx_->ParallelFor(keyframes_.size(), [&](size_t k) { descriptors[k] = features_->Get(keyframes_[k]).descriptors; });
-        return Vocabulary::Train(descriptors, vocabulary_options_, key.digest.low);
+        std::vector<cv::Mat> descriptors(keyframes.size());
+        ctx->ParallelFor(keyframes.size(), [&](size_t k) { descriptors[k] = in.features.Get(keyframes[k]).descriptors; });
+        return Vocabulary::Train(descriptors, config.vocabulary, key.digest.low);
       },
       [](const Vocabulary& voc, EntryWriter* w) {
         w->AddFile("vocabulary.bin", voc.Serialize());
@@ -116,24 +116,25 @@ Vocabulary LoopClosureStage::GetVocabulary() {
       },
       &stats);
   stats.Finish(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
-  return v;
+  out.vocabulary = std::move(v);
+  return out;
 }
 
 std::vector<LoopClosureStage::Candidate> LoopClosureStage::ListCandidates(const Vocabulary& vocabulary) {
-  const size_t n = keyframes_.size();
+  const size_t n = keyframes_->frames.size();
   std::vector<BowVector> bow(n);
   ctx_->ParallelFor(n, [&](size_t k) {
-    const FrameTimer timer(ctx_, kName, keyframes_[k]);
-    bow[k] = vocabulary.Transform(features_->Get(keyframes_[k]).descriptors);
+    const FrameTimer timer(ctx_, kName, keyframes_->frames[k]);
+    bow[k] = vocabulary.Transform(features_->Get(keyframes_->frames[k]).descriptors);
   });
   BowDatabase db(&vocabulary);
   std::vector<Candidate> out;
   size_t eligible = 0;  // keyframes [0, eligible) are far enough in time from the query
   const double cos_limit = std::cos(options_.spatial_angle * M_PI / 180.0);
   for (size_t q = 0; q < n; ++q) {
-    const FrameTimer timer(ctx_, kName, keyframes_[q]);
-    const double tq = session_->frames[keyframes_[q]].t;
-    while (eligible < q && tq - session_->frames[keyframes_[eligible]].t >= options_.min_time_gap) {
+    const FrameTimer timer(ctx_, kName, keyframes_->frames[q]);
+    const double tq = session_->frames[keyframes_->frames[q]].t;
+    while (eligible < q && tq - session_->frames[keyframes_->frames[eligible]].t >= options_.min_time_gap) {
       db.Add(static_cast<int>(eligible), bow[eligible]);
       ++eligible;
     }
@@ -151,9 +152,9 @@ std::vector<LoopClosureStage::Candidate> LoopClosureStage::ListCandidates(const 
     // (b) Appearance.
     for (const auto& [id, score] : db.Query(bow[q], options_.bow_top_k, {})) add(static_cast<size_t>(id), "bow");
     // (c) Spatial proximity under the odometry estimate.
-    const Eigen::Isometry3d& pq = odometry_[keyframe_position_[q]].world_from_cam;
+    const Eigen::Isometry3d& pq = (*odometry_)[keyframes_->position[q]].world_from_cam;
     for (size_t m = 0; m < eligible; ++m) {
-      const Eigen::Isometry3d& pm = odometry_[keyframe_position_[m]].world_from_cam;
+      const Eigen::Isometry3d& pm = (*odometry_)[keyframes_->position[m]].world_from_cam;
       if ((pm.translation() - pq.translation()).norm() > options_.spatial_radius) continue;
       if (pm.linear().col(2).dot(pq.linear().col(2)) < cos_limit) continue;
       add(m, "spatial");
@@ -169,7 +170,7 @@ std::vector<LoopClosureStage::Candidate> LoopClosureStage::ListCandidates(const 
 }
 
 Edge LoopClosureStage::Verify(const Candidate& c, uint64_t seed) const {
-  const size_t fi = keyframes_[c.match], fj = keyframes_[c.query];
+  const size_t fi = keyframes_->frames[c.match], fj = keyframes_->frames[c.query];
   const FrameFeatures a = features_->Get(fi), b = features_->Get(fj);
   // No prediction: a loop must stand on its own evidence (brute-force matching).
   Register2DResult r2 = Register2D(a, b, features_->intrinsics(), std::nullopt, false, match_, ransac_,
@@ -192,9 +193,9 @@ Edge LoopClosureStage::Verify(const Candidate& c, uint64_t seed) const {
 
 bool LoopClosureStage::WithinDrift(const Candidate& c, const Edge& e, std::string* why) const {
   const Eigen::Isometry3d odo =
-      odometry_[keyframe_position_[c.match]].world_from_cam.inverse() * odometry_[keyframe_position_[c.query]].world_from_cam;
+      (*odometry_)[keyframes_->position[c.match]].world_from_cam.inverse() * (*odometry_)[keyframes_->position[c.query]].world_from_cam;
   const Eigen::Isometry3d diff = odo.inverse() * e.T_i_j;
-  const double path = path_length_[c.query] - path_length_[c.match];
+  const double path = keyframes_->path_length[c.query] - keyframes_->path_length[c.match];
   const double max_t = std::max(options_.drift_floor_translation, options_.drift_translation * path);
   const double max_r = std::max(options_.drift_floor_rotation, options_.drift_rotation * path);
   const double dt = diff.translation().norm(), dr = RotationDeg(diff.linear());
@@ -204,13 +205,11 @@ bool LoopClosureStage::WithinDrift(const Candidate& c, const Edge& e, std::strin
   return dt <= max_t && dr <= max_r;
 }
 
-void LoopClosureStage::Run() {
-  odometry_ = registration_->Trajectory();
-  loops_.clear();
-  candidates_ = nlohmann::json::array();
-  SelectKeyframes();
-  if (!options_.enabled || keyframes_.size() < 2) return;
-  const Vocabulary vocabulary = GetVocabulary();
+LoopClosureResult LoopClosureStage::Run() {
+  LoopClosureResult result;
+  result.keyframes = keyframes_->frames;
+  if (!options_.enabled || keyframes_->frames.size() < 2 || !vocabulary_->has_value()) return result;
+  const Vocabulary& vocabulary = **vocabulary_;
   const std::vector<Candidate> candidates = ListCandidates(vocabulary);
 
   ItemStageDef<Edge> def;
@@ -220,7 +219,7 @@ void LoopClosureStage::Run() {
                                 "|" + CanonicalOf(ransac_) + "|" + CanonicalOf(global_) + "|" + CanonicalOf(icp_);
   const std::string camera = IntrinsicsKeyText(features_->intrinsics());
   for (const Candidate& c : candidates) {
-    const size_t fi = keyframes_[c.match], fj = keyframes_[c.query];
+    const size_t fi = keyframes_->frames[c.match], fj = keyframes_->frames[c.query];
     KeyBuilder kb(kName, kVersion);
     kb.Options(canonical).Value("camera", camera).Input("features_i", features_->key(fi)).Input("features_j", features_->key(fj));
     if (clouds_->Has(fi) && clouds_->Has(fj)) kb.Input("cloud_i", clouds_->key(fi)).Input("cloud_j", clouds_->key(fj));
@@ -246,16 +245,17 @@ void LoopClosureStage::Run() {
       verdict = accepted ? "verified; " + why : "rejected: " + why;
       if (!accepted) ++drift_rejected;
     }
-    candidates_.push_back({{"i", e.i}, {"j", e.j}, {"sources", c.sources}, {"bow_score", c.bow_score},
+    result.candidates.push_back({{"i", e.i}, {"j", e.j}, {"sources", c.sources}, {"bow_score", c.bow_score},
                            {"accepted", accepted}, {"verdict", verdict}, {"inliers", e.inliers}});
     if (!accepted) continue;
     ++verified;
-    loops_.push_back({e, c.sources, c.bow_score});
+    result.loops.push_back({e, c.sources, c.bow_score});
   }
   StageStats& s = ctx_->Stats(kName);
   std::lock_guard<std::mutex> lock(ctx_->stats_mutex());
-  s.summary = {{"keyframes", keyframes_.size()}, {"candidates", candidates.size()}, {"loops", verified},
+  s.summary = {{"keyframes", keyframes_->frames.size()}, {"candidates", candidates.size()}, {"loops", verified},
                {"rejected_by_drift_bound", drift_rejected}, {"vocabulary_words", vocabulary.size()}};
+  return result;
 }
 
 }  // namespace recon

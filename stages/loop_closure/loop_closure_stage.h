@@ -5,6 +5,7 @@
 // independent, cached items computed in parallel.
 #pragma once
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -50,25 +51,75 @@ struct LoopRecord {
   double bow_score = 0;       // appearance score of the pair (0 when not computed)
 };
 
+// The keyframes loop closure works on, chosen by motion along the odometry (or every k-th frame).
+struct Keyframes {
+  std::vector<size_t> frames;       // session frame indices, in time order
+  std::vector<size_t> position;     // index of each into the odometry's trajectory
+  std::vector<double> path_length;  // m travelled along the odometry up to each
+};
+Keyframes SelectKeyframes(const Odometry& odometry, const LoopClosureOptions& options);
+
+// The vocabulary stage: its cache folder and the version of its entries.
+inline constexpr const char* kVocabularyStageName = "vocabulary";
+inline constexpr int kVocabularyVersion = 1;
+
+// The vocabulary stage's options: the loop_closure section (keyframes, `enabled`, `vocabulary`: "session"
+// or a trained file) and the vocabulary section (training).
+struct VocabularyConfig {
+  LoopClosureOptions loop_closure;
+  VocabularyOptions vocabulary;
+};
+
+struct VocabularyInputs {
+  const FeaturesStage& features;
+  const Odometry& odometry;
+};
+
+// What the vocabulary stage produces: the keyframes and the vocabulary (none when loop closure is
+// off or there are fewer than two keyframes: nothing to retrieve).
+struct KeyframeVocabulary {
+  Keyframes keyframes;
+  std::optional<Vocabulary> vocabulary;
+};
+
+// Selects the keyframes and reads or trains the vocabulary; a vocabulary trained on the session's
+// own keyframes is one cached item keyed by their features.
+KeyframeVocabulary RunVocabulary(RunContext* ctx, const VocabularyInputs& in, const VocabularyConfig& config);
+
+struct LoopClosureInputs {
+  const SessionInfo& session;
+  const FeaturesStage& features;
+  const CloudStage& clouds;
+  const Odometry& odometry;
+  const KeyframeVocabulary& keyframes;
+};
+
+// Loop verification registers pairs as registration does, under stricter gates.
+struct LoopClosureConfig {
+  LoopClosureOptions loop_closure;
+  RegistrationOptions registration;
+  MatchOptions matching;
+  RansacOptions ransac;
+  GlobalOptions global;
+  IcpOptions icp;
+};
+
+// What loop closure produces.
+struct LoopClosureResult {
+  std::vector<size_t> keyframes;               // session frame indices, in time order
+  std::vector<LoopRecord> loops;               // verified and within the drift bound
+  nlohmann::json candidates = nlohmann::json::array();  // every candidate with its verdict (loops.json)
+};
+
 class LoopClosureStage {
  public:
   static constexpr const char* kName = "loop_closure";
   // 2: ICP's normal equations summed in fixed chunks (parallel): estimates differ in the last bits.
   static constexpr int kVersion = 2;
 
-  LoopClosureStage(RunContext* ctx, const SessionInfo& session, const FeaturesStage& features,
-                   const CloudStage& clouds, const RegistrationStage& registration, const LoopClosureOptions& options,
-                   const VocabularyOptions& vocabulary, const RegistrationOptions& reg_options,
-                   const MatchOptions& match, const RansacOptions& ransac, const GlobalOptions& global,
-                   const IcpOptions& icp);
+  LoopClosureStage(RunContext* ctx, const LoopClosureInputs& in, const LoopClosureConfig& config);
 
-  void Run();
-
-  // Session frame indices of the keyframes, in time order.
-  const std::vector<size_t>& keyframes() const { return keyframes_; }
-  const std::vector<LoopRecord>& loops() const { return loops_; }
-  // Every candidate with its verdict, for loops.json.
-  const nlohmann::json& candidates() const { return candidates_; }
+  LoopClosureResult Run();
 
  private:
   struct Candidate {
@@ -77,9 +128,7 @@ class LoopClosureStage {
     std::string sources;
     double bow_score = 0;
   };
-  void SelectKeyframes();
   std::vector<Candidate> ListCandidates(const Vocabulary& vocabulary);
-  Vocabulary GetVocabulary();
   Edge Verify(const Candidate& c, uint64_t seed) const;
   bool WithinDrift(const Candidate& c, const Edge& e, std::string* why) const;
 
@@ -87,21 +136,15 @@ class LoopClosureStage {
   const SessionInfo* session_;
   const FeaturesStage* features_;
   const CloudStage* clouds_;
-  const RegistrationStage* registration_;
+  const std::vector<StampedPose>* odometry_;  // per features frame
+  const Keyframes* keyframes_;
+  const std::optional<Vocabulary>* vocabulary_;
   LoopClosureOptions options_;
-  VocabularyOptions vocabulary_options_;
   RegistrationOptions reg_options_;
   MatchOptions match_;
   RansacOptions ransac_;
   GlobalOptions global_;
   IcpOptions icp_;
-
-  std::vector<StampedPose> odometry_;       // per features frame
-  std::vector<size_t> keyframes_;           // session frame indices
-  std::vector<size_t> keyframe_position_;   // index into odometry_ of each keyframe
-  std::vector<double> path_length_;         // m travelled along the odometry up to each keyframe
-  std::vector<LoopRecord> loops_;
-  nlohmann::json candidates_ = nlohmann::json::array();
 };
 
 }  // namespace recon

@@ -46,23 +46,22 @@ Information6 ComposeInformation(const std::vector<Eigen::Isometry3d>& chain, con
   return 0.5 * (out + out.transpose());
 }
 
-OptimisationStage::OptimisationStage(RunContext* ctx, const RegistrationStage& registration,
-                                     const LoopClosureStage& loops, const OptimiserOptions& options)
-    : ctx_(ctx), registration_(&registration), loops_(&loops), options_(options) {}
+OptimisationStage::OptimisationStage(RunContext* ctx, const OptimisationInputs& in, const OptimiserOptions& options)
+    : ctx_(ctx), session_(&in.session), registration_(&in.odometry), loops_(&in.loops), options_(options) {}
 
 void OptimisationStage::BuildGraph() {
-  odometry_ = registration_->Trajectory();
+  odometry_ = registration_->trajectory;
   initial_ = PoseGraph();
   std::map<int, size_t> position;  // session frame -> index into odometry_ (registration's frame order)
-  for (size_t k = 0; k < registration_->frames().size(); ++k) position[static_cast<int>(registration_->frames()[k])] = k;
-  const auto& kfs = loops_->keyframes();
+  for (size_t k = 0; k < registration_->frames.size(); ++k) position[static_cast<int>(registration_->frames[k])] = k;
+  const auto& kfs = loops_->keyframes;
   for (size_t f : kfs) {
     const size_t k = position.at(static_cast<int>(f));
     initial_.nodes.push_back({static_cast<int>(f), odometry_[k].t, odometry_[k].world_from_cam, false});
   }
   // Odometry between consecutive keyframes: the chain edges ending in (a, b].
-  const auto& chain = registration_->odometry();
-  const auto& imu_steps = registration_->imu_steps();
+  const auto& chain = registration_->chain;
+  const auto& imu_steps = registration_->imu_steps;
   const bool imu_factors = options_.imu_factors && !imu_steps.empty();
   size_t c = 0;
   for (size_t n = 1; n < kfs.size(); ++n) {
@@ -118,7 +117,7 @@ void OptimisationStage::BuildGraph() {
     }
   }
   AddGravityEdges();
-  for (const LoopRecord& loop : loops_->loops()) {
+  for (const LoopRecord& loop : loops_->loops) {
     PoseGraphEdge e;
     e.i = loop.edge.i;
     e.j = loop.edge.j;
@@ -131,7 +130,7 @@ void OptimisationStage::BuildGraph() {
 
 void OptimisationStage::AddGravityEdges() {
   gravity_ = {{"enabled", false}, {"edges", 0}, {"skipped", 0}};
-  const SessionInfo& session = registration_->session();
+  const SessionInfo& session = *session_;
   const bool accel_only = !session.imu.empty() && !session.imu_has_gyro;
   const bool on = options_.gravity_factors == "on" || (options_.gravity_factors == "auto" && accel_only);
   if (!on || session.imu.empty() || initial_.nodes.size() < 2) {
@@ -182,7 +181,7 @@ void OptimisationStage::AddGravityEdges() {
   gravity_["skipped"] = skipped;
 }
 
-void OptimisationStage::Run() {
+OptimisationResult OptimisationStage::Run() {
   const auto start = std::chrono::steady_clock::now();
   BuildGraph();
   KeyBuilder kb(kName, kVersion);
@@ -239,6 +238,7 @@ void OptimisationStage::Run() {
                {"iterations", summary_.value("iterations", 0)},
                {"pruned_edges", summary_.value("pruned_edges", nlohmann::json::array())},
                {"message", summary_.value("message", "")}};
+  return {initial_, optimised_, summary_, Trajectory()};
 }
 
 std::vector<StampedPose> OptimisationStage::Trajectory() const {

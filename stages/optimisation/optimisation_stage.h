@@ -14,32 +14,41 @@
 
 namespace recon {
 
+struct OptimisationInputs {
+  const SessionInfo& session;  // its IMU samples, for the gravity factors
+  const Odometry& odometry;
+  const LoopClosureResult& loops;
+};
+
+// What the optimisation produces.
+struct OptimisationResult {
+  PoseGraph initial_graph;
+  PoseGraph graph;                 // optimised
+  nlohmann::json summary;          // what the optimiser reported (cost, iterations, pruned edges), as cached
+  // Every frame's pose after optimisation: keyframes from the graph, the others re-anchored to the
+  // keyframe before them.
+  std::vector<StampedPose> trajectory;
+};
+
 class OptimisationStage {
  public:
   static constexpr const char* kName = "optimisation";
   static constexpr int kVersion = 1;
 
-  OptimisationStage(RunContext* ctx, const RegistrationStage& registration, const LoopClosureStage& loops,
-                    const OptimiserOptions& options);
+  OptimisationStage(RunContext* ctx, const OptimisationInputs& in, const OptimiserOptions& options);
 
-  void Run();
-
-  const PoseGraph& initial_graph() const { return initial_; }
-  const PoseGraph& graph() const { return optimised_; }
-  // What the optimiser reported (cost, iterations, pruned edges), as cached.
-  const nlohmann::json& summary() const { return summary_; }
-  // Every frame's pose after optimisation: keyframes from the graph, the others re-anchored to the
-  // keyframe before them.
-  std::vector<StampedPose> Trajectory() const;
+  OptimisationResult Run();
 
  private:
   void BuildGraph();
   // The roll/pitch edges of optimisation.gravity_factors (BuildGravityEdge), into initial_.
   void AddGravityEdges();
+  std::vector<StampedPose> Trajectory() const;
 
   RunContext* ctx_;
-  const RegistrationStage* registration_;
-  const LoopClosureStage* loops_;
+  const SessionInfo* session_;
+  const Odometry* registration_;
+  const LoopClosureResult* loops_;
   nlohmann::json gravity_;  // what AddGravityEdges did (edges, skipped, reason), for the summary
   OptimiserOptions options_;
   std::vector<StampedPose> odometry_;

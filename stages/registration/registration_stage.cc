@@ -75,14 +75,14 @@ void RegistrationOptions::Describe(OptionVisitor& v) {
 
 void RegistrationOptions::Check() const { CheckSpecs(*this); }
 
-RegistrationStage::RegistrationStage(RunContext* ctx, const SessionInfo& session, const FeaturesStage& features,
-                                     const CloudStage& clouds, const RegistrationOptions& options,
-                                     const MatchOptions& match, const RansacOptions& ransac,
-                                     const GlobalOptions& global, const IcpOptions& icp, const FusionConfig& fusion)
-    : ctx_(ctx), session_(&session), features_(&features), clouds_(&clouds), options_(options), match_(match),
-      ransac_(ransac), global_(global), icp_(icp), fusion_(fusion) {
-  canonical_ = CanonicalOf(options) + "|" + CanonicalOf(match) + "|" + CanonicalOf(ransac);
-  if (Uses3d(options)) canonical_ += "|" + CanonicalOf(global) + "|" + CanonicalOf(icp);
+RegistrationStage::RegistrationStage(RunContext* ctx, const RegistrationInputs& in, const RegistrationConfig& config)
+    : ctx_(ctx), session_(&in.session), features_(&in.features), clouds_(&in.clouds), options_(config.registration),
+      match_(config.matching), ransac_(config.ransac), global_(config.global), icp_(config.icp),
+      fusion_(config.fusion) {
+  const SessionInfo& session = in.session;
+  const RegistrationOptions& options = options_;
+  canonical_ = CanonicalOf(options) + "|" + CanonicalOf(match_) + "|" + CanonicalOf(ransac_);
+  if (Uses3d(options)) canonical_ += "|" + CanonicalOf(global_) + "|" + CanonicalOf(icp_);
   if (options.prediction == "imu" && session.imu.empty())
     throw ConfigError("registration.prediction is 'imu' but the session has no IMU data (" + session.dir.string() + ")");
   use_imu_ = !session.imu.empty() && (options.prediction == "imu" || options.prediction == "auto");
@@ -362,7 +362,7 @@ void RegistrationStage::RunFused(SequentialStats* stats) {
   }
 }
 
-void RegistrationStage::Run() {
+Odometry RegistrationStage::Run() {
   const auto start = std::chrono::steady_clock::now();
   SequentialStats stats(ctx_, kName, kVersion);
   const auto& frames = features_->frames();
@@ -423,12 +423,14 @@ void RegistrationStage::Run() {
   }
   for (const Edge& e : edges_)
     if (!e.ok) s.failures.push_back({static_cast<size_t>(e.j), fmt::format("pair {}-{}", e.i, e.j), e.reason});
-}
 
-std::vector<StampedPose> RegistrationStage::Trajectory() const {
-  std::vector<StampedPose> out;
-  const auto& frames = features_->frames();
-  for (size_t k = 0; k < poses_.size(); ++k) out.push_back({session_->frames[frames[k]].t, poses_[k]});
+  Odometry out;
+  out.edges = edges_;
+  out.chain = odometry_;
+  out.frames = frames;
+  for (size_t k = 0; k < poses_.size(); ++k) out.trajectory.push_back({session_->frames[frames[k]].t, poses_[k]});
+  out.fused = fuse_;
+  out.imu_steps = imu_steps_;
   return out;
 }
 

@@ -66,6 +66,41 @@ struct FusionConfig {
   VoteOptions vote;
 };
 
+// What registration reads: the session (timestamps, IMU) and the two feature stages.
+struct RegistrationInputs {
+  const SessionInfo& session;
+  const FeaturesStage& features;
+  const CloudStage& clouds;
+};
+
+// Every option section the stage uses (registration, matching, ransac, global, icp; imu,
+// imu_calibration and vote when it fuses).
+struct RegistrationConfig {
+  RegistrationOptions registration;
+  MatchOptions matching;
+  RansacOptions ransac;
+  GlobalOptions global;
+  IcpOptions icp;
+  FusionConfig fusion;
+};
+
+// What registration produces: the odometry.
+struct Odometry {
+  // Every registered pair in order, failed ones included.
+  std::vector<Edge> edges;
+  // The chain the trajectory follows: one edge per frame after the first (ok, a step over a bad
+  // frame, or a `broken` bridge from the prediction).
+  std::vector<Edge> chain;
+  // The session frame indices the trajectory covers (the frames with features), in time order.
+  std::vector<size_t> frames;
+  // world_from_cam of each of those frames (the first frame is the world).
+  std::vector<StampedPose> trajectory;
+  // Whether the trust vote ran (registration.fusion resolved for this session).
+  bool fused = false;
+  // One per frame after the first when fused (empty otherwise): the IMU's estimate of that chain step.
+  std::vector<ImuStep> imu_steps;
+};
+
 class RegistrationStage {
  public:
   static constexpr const char* kName = "registration";
@@ -73,32 +108,13 @@ class RegistrationStage {
   // 3: ICP's normal equations summed in fixed chunks (parallel): estimates differ in the last bits.
   static constexpr int kVersion = 3;
 
-  RegistrationStage(RunContext* ctx, const SessionInfo& session, const FeaturesStage& features,
-                    const CloudStage& clouds, const RegistrationOptions& options, const MatchOptions& match,
-                    const RansacOptions& ransac, const GlobalOptions& global, const IcpOptions& icp,
-                    const FusionConfig& fusion = FusionConfig());
+  RegistrationStage(RunContext* ctx, const RegistrationInputs& in, const RegistrationConfig& config);
 
   // Whether the options need 3D features at all.
   static bool Uses3d(const RegistrationOptions& options) { return options.mode != "2d"; }
 
   // Registers every consecutive pair (and the second neighbours asked for), in order.
-  void Run();
-
-  // Every registered pair in order, failed ones included.
-  const std::vector<Edge>& edges() const { return edges_; }
-  // The chain the trajectory follows: one edge per frame after the first (ok, a step over a bad
-  // frame, or a `broken` bridge from the prediction).
-  const std::vector<Edge>& odometry() const { return odometry_; }
-  // world_from_cam of every frame with features (the first frame is the world), in time order.
-  std::vector<StampedPose> Trajectory() const;
-  // The session frame indices Trajectory() covers, in the same order.
-  const std::vector<size_t>& frames() const { return features_->frames(); }
-  // Whether the trust vote ran (registration.fusion resolved for this session).
-  bool fusing() const { return fuse_; }
-  // One per frame after the first when fusing (empty otherwise): the IMU's estimate of that chain step.
-  const std::vector<ImuStep>& imu_steps() const { return imu_steps_; }
-  // The session registered (its IMU samples, cam_from_imu).
-  const SessionInfo& session() const { return *session_; }
+  Odometry Run();
 
  private:
   std::optional<PosePrediction> Predict(size_t from, size_t to) const;

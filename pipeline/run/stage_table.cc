@@ -1,0 +1,193 @@
+#include "pipeline/run/stage_table.h"
+
+#include "pipeline/core/edge.h"
+#include "pipeline/core/fs.h"
+#include "pipeline/core/trajectory_io.h"
+
+namespace recon {
+namespace {
+
+nlohmann::json SessionToJson(const SessionInfo& s, const Intrinsics& decoded) {
+  const Intrinsics& k = s.intrinsics;
+  return {{"path", s.dir.string()},
+          {"name", s.name},
+          {"format", s.format},
+          {"frames", s.frames.size()},
+          {"rgb_listed", s.rgb_listed},
+          {"depth_listed", s.depth_listed},
+          {"intrinsics",
+           {{"width", k.width}, {"height", k.height}, {"fx", k.fx}, {"fy", k.fy}, {"cx", k.cx}, {"cy", k.cy},
+            {"dist", k.dist}}},
+          {"decoded_intrinsics_distortion_free", !decoded.HasDistortion()},
+          {"intrinsics_source", s.intrinsics_source},
+          {"depth_scale", s.depth_scale},
+          {"imu", s.imu_file.empty() ? nlohmann::json(nullptr)
+                                     : nlohmann::json{{"file", s.imu_file},
+                                                      {"samples", s.imu.size()},
+                                                      {"gyro", s.imu_has_gyro}}},
+          {"groundtruth", s.groundtruth_file.empty() ? nlohmann::json(nullptr) : nlohmann::json(s.groundtruth_file)}};
+}
+
+// Each step below runs one stage on the results before it and writes the stage's files.
+
+void StepDecode(StageStep& s) {
+  StageResults& r = s.results;
+  r.decode = std::make_unique<DecodeStage>(&s.ctx, r.session, s.config.decode);
+  r.decode->Run();
+  s.manifest["session"] = SessionToJson(r.session, r.decode->intrinsics());
+  s.manifest["frames_used"] = r.decode->good_frames().size();
+  s.manifest["skipped_frames"] = nlohmann::json::array();
+  for (const auto& f : r.decode->skipped())
+    s.manifest["skipped_frames"].push_back({{"frame", f.label}, {"reason", f.reason}});
+}
+
+void StepFilterDepth(StageStep& s) {
+  StageResults& r = s.results;
+  r.depth_filter = std::make_unique<DepthFilterStage>(&s.ctx, *r.decode, s.config.depth_filter);
+  r.depth_filter->Run();
+}
+
+void StepFeatures(StageStep& s) {
+  StageResults& r = s.results;
+  r.features = std::make_unique<FeaturesStage>(&s.ctx, FrameInputs{*r.decode, *r.depth_filter}, s.config.features);
+  r.features->Run();
+}
+
+void StepFeatures3d(StageStep& s) {
+  StageResults& r = s.results;
+  const CloudStageConfig config{s.config.cloud, RegistrationStage::Uses3d(s.config.registration)};
+  r.features_3d = std::make_unique<CloudStage>(&s.ctx, FrameInputs{*r.decode, *r.depth_filter}, config);
+  r.features_3d->Run();
+}
+
+// trajectory.txt (TUM; the optimisation overwrites it), odometry.txt (stays the odometry chain) and
+// edges.json (every registered pair).
+void StepRegister(StageStep& s) {
+  StageResults& r = s.results;
+  const PipelineConfig& c = s.config;
+  r.registration = RegistrationStage(&s.ctx, {r.session, *r.features, *r.features_3d},
+                                     {c.registration, c.matching, c.ransac, c.global, c.icp, c.fusion})
+                       .Run();
+  CreateDirectories(s.run_dir);
+  const std::string trajectory = FormatTumTrajectory(r.registration->trajectory);
+  WriteFileAtomic(s.run_dir / "trajectory.txt", trajectory);
+  WriteFileAtomic(s.run_dir / "odometry.txt", trajectory);
+  nlohmann::json list = nlohmann::json::array();
+  for (const Edge& e : r.registration->edges) list.push_back(EdgeToJson(e));
+  WriteFileAtomic(s.run_dir / "edges.json", list.dump(1) + "\n");
+  s.manifest["outputs"]["odometry"] = "odometry.txt";
+  s.manifest["outputs"]["trajectory"] = "trajectory.txt";
+  s.manifest["outputs"]["edges"] = "edges.json";
+}
+
+void StepTrainVocabulary(StageStep& s) {
+  StageResults& r = s.results;
+  r.vocabulary = RunVocabulary(&s.ctx, {*r.features, *r.registration}, {s.config.loop_closure, s.config.vocabulary});
+}
+
+// loops.json: the keyframes, every candidate with its verdict, and the accepted loops.
+void StepCloseLoops(StageStep& s) {
+  StageResults& r = s.results;
+  const PipelineConfig& c = s.config;
+  r.loop_closure = LoopClosureStage(&s.ctx, {r.session, *r.features, *r.features_3d, *r.registration, *r.vocabulary},
+                                    {c.loop_closure, c.registration, c.matching, c.ransac, c.global, c.icp})
+                       .Run();
+  nlohmann::json loops = nlohmann::json::array();
+  for (const LoopRecord& l : r.loop_closure->loops) {
+    nlohmann::json j = EdgeToJson(l.edge);
+    j["sources"] = l.sources;
+    j["bow_score"] = l.bow_score;
+    loops.push_back(j);
+  }
+  const nlohmann::json out = {
+      {"keyframes", r.loop_closure->keyframes}, {"loops", loops}, {"candidates", r.loop_closure->candidates}};
+  WriteFileAtomic(s.run_dir / "loops.json", out.dump(1) + "\n");
+  s.manifest["outputs"]["loops"] = "loops.json";
+}
+
+// The optimised trajectory (trajectory.txt), and the pose graph as g2o text and JSON.
+void StepOptimise(StageStep& s) {
+  StageResults& r = s.results;
+  r.optimisation = OptimisationStage(&s.ctx, {r.session, *r.registration, *r.loop_closure}, s.config.optimisation).Run();
+  const OptimisationResult& o = *r.optimisation;
+  WriteFileAtomic(s.run_dir / "trajectory.txt", FormatTumTrajectory(o.trajectory));
+  WriteFileAtomic(s.run_dir / "pose_graph.g2o", WriteG2o(o.graph));
+  WriteFileAtomic(s.run_dir / "pose_graph_initial.g2o", WriteG2o(o.initial_graph));
+  nlohmann::json j = PoseGraphToJson(o.graph);
+  j["summary"] = o.summary;
+  WriteFileAtomic(s.run_dir / "pose_graph.json", j.dump(1) + "\n");
+  s.manifest["outputs"]["pose_graph_g2o"] = "pose_graph.g2o";
+  s.manifest["outputs"]["pose_graph_initial_g2o"] = "pose_graph_initial.g2o";
+  s.manifest["outputs"]["pose_graph"] = "pose_graph.json";
+}
+
+// The maps (mesh.glb / .ply, map.bt / .ot, occupancy grid, cloud.ply) from the final trajectory.
+void StepExport(StageStep& s) {
+  StageResults& r = s.results;
+  ExportInputs in{*r.decode, *r.depth_filter, {}};
+  const std::vector<StampedPose>& trajectory = *r.Trajectory();
+  for (size_t k = 0; k < trajectory.size(); ++k) in.trajectory[r.registration->frames[k]] = trajectory[k];
+  ExportStage exporter(&s.ctx, in, s.config.exporting);
+  exporter.Run(s.run_dir);
+  for (const auto& item : exporter.outputs().items()) s.manifest["outputs"][item.key()] = item.value();
+}
+
+}  // namespace
+
+const std::vector<StampedPose>* StageResults::Trajectory() const {
+  if (optimisation) return &optimisation->trajectory;
+  if (registration) return &registration->trajectory;
+  return nullptr;
+}
+
+const StageTable& DefaultStages() {
+  using G = Granularity;
+  static const StageTable table = {
+      {StageDecl{DecodeStage::kName, DecodeStage::kVersion, G::kFrame, {}, {"decode"},
+        "depth in metres (EXR) and undistorted colour per frame"},
+       StepDecode},
+      {StageDecl{DepthFilterStage::kName, DepthFilterStage::kVersion, G::kFrame, {"decode"}, {"depth_filter"},
+        "median-filtered depth per frame"},
+       StepFilterDepth},
+      {StageDecl{FeaturesStage::kName, FeaturesStage::kVersion, G::kFrame, {"decode", "depth_filter"}, {"features"},
+        "ORB keypoints, descriptors and their 3D points per frame"},
+       StepFeatures},
+      {StageDecl{CloudStage::kName, CloudStage::kVersion, G::kKeyframe, {"decode", "depth_filter"}, {"cloud"},
+        "downsampled coloured cloud with normals and FPFH per every k-th frame"},
+       StepFeatures3d},
+      {StageDecl{RegistrationStage::kName, RegistrationStage::kVersion, G::kPair, {"features", "features_3d"},
+        {"registration", "matching", "ransac", "global", "icp", "imu", "imu_calibration", "vote"},
+        "relative pose and information of each consecutive pair; the odometry"},
+       StepRegister, /*trajectory=*/true},
+      {StageDecl{kVocabularyStageName, kVocabularyVersion, G::kSession, {"features", "registration"}, {"vocabulary"},
+        "keyframes, and the binary-word vocabulary trained on them"},
+       StepTrainVocabulary},
+      {StageDecl{LoopClosureStage::kName, LoopClosureStage::kVersion, G::kKeyframe,
+        {"features", "features_3d", "registration", "vocabulary"},
+        {"loop_closure", "registration", "matching", "ransac", "global", "icp"},
+        "verified loops between keyframes (one entry per candidate pair)"},
+       StepCloseLoops},
+      {StageDecl{OptimisationStage::kName, OptimisationStage::kVersion, G::kSession, {"registration", "loop_closure"},
+        {"optimisation"}, "the optimised keyframe pose graph and trajectory"},
+       StepOptimise, /*trajectory=*/true},
+      {StageDecl{ExportStage::kName, ExportStage::kVersion, G::kSession, {"decode", "depth_filter", "registration", "optimisation"},
+        {"export", "tsdf", "mesh", "gltf", "octomap", "occupancy"},
+        "mesh, OctoMap, occupancy grid and point cloud (one entry per artefact)"},
+       StepExport},
+  };
+  return table;
+}
+
+std::vector<std::string> StageNamesOf(const StageTable& table) {
+  std::vector<std::string> names;
+  for (const PipelineStage& s : table) names.push_back(s.decl.name);
+  return names;
+}
+
+nlohmann::json StageSectionsOf(const StageTable& table) {
+  nlohmann::json out = nlohmann::json::object();
+  for (const PipelineStage& s : table) out[s.decl.name] = s.decl.sections;
+  return out;
+}
+
+}  // namespace recon
