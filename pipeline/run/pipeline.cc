@@ -53,14 +53,15 @@ void EvaluateOdometry(const SessionInfo& session, const std::vector<StampedPose>
 // carries them, its 2d, 3d and imu sub-estimates and the vote's result: within 5 cm and 3 degrees, and the RMSE.
 nlohmann::json EvaluatePairs(const std::vector<StampedPose>& gt, const std::vector<Edge>& edges, const EvalOptions& o) {
   std::map<std::string, std::vector<RelativePose>> by;
+  const auto add = [&](const char* name, const Edge& e, bool ok, const Eigen::Isometry3d& T) {
+    by[name].push_back({e.t_i, e.t_j, ok, ok ? T : Eigen::Isometry3d::Identity()});
+  };
   for (const Edge& e : edges) {
     by["selected"].push_back({e.t_i, e.t_j, e.ok, e.T_i_j});
-    for (const char* sub : {"2d", "3d", "imu", "vote"})
-      if (e.diagnostics.contains(sub) && e.diagnostics[sub].is_object()) {
-        const auto& d = e.diagnostics[sub];
-        const bool ok = d.value("ok", false) && d.contains("T_i_j");
-        by[sub].push_back({e.t_i, e.t_j, ok, ok ? IsometryFromJson(d.at("T_i_j")) : Eigen::Isometry3d::Identity()});
-      }
+    if (e.estimate_2d) add("2d", e, e.estimate_2d->ok, e.estimate_2d->T_i_j);
+    if (e.estimate_3d) add("3d", e, e.estimate_3d->ok, e.estimate_3d->T_i_j);
+    if (e.imu) add("imu", e, e.imu->ok, e.imu->T_i_j);
+    if (e.vote) add("vote", e, e.vote->ok, e.vote->T_i_j);
   }
   nlohmann::json out = {{"tolerance_m", o.pair_tolerance_m}, {"tolerance_deg", o.pair_tolerance_deg}};
   for (const auto& [name, list] : by)

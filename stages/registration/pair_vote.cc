@@ -5,40 +5,19 @@
 namespace recon {
 namespace {
 
-// An estimate from an EdgeSummary (register_3d.h) or an edge's own fields.
-std::optional<Estimate> FromSummary(const nlohmann::json& s, const char* source, const char* quality_key) {
-  if (!s.is_object() || !s.value("ok", false) || !s.contains("information")) return std::nullopt;
-  Estimate e;
-  e.T_i_j = IsometryFromJson(s.at("T_i_j"));
-  e.information = InformationFromJson(s.at("information"));
-  e.source = source;
-  const nlohmann::json& d = s.value("diagnostics", nlohmann::json::object());
-  e.quality = std::clamp(d.value(quality_key, 1.0), 0.0, 1.0);
-  return e;
-}
-
-std::optional<Estimate> FromEdge(const Edge& edge, const char* source, const char* quality_key) {
-  if (!edge.ok) return std::nullopt;
-  Estimate e;
-  e.T_i_j = edge.T_i_j;
-  e.information = edge.information;
-  e.source = source;
-  e.quality = std::clamp(edge.diagnostics.value(quality_key, 1.0), 0.0, 1.0);
-  return e;
+// A vote estimate from one of the pair's vision estimates. An estimate whose estimator recorded no
+// quality counts as quality 0: it can agree with others but never be a fallback on its own.
+std::optional<Estimate> FromPair(const std::optional<PairEstimate>& p, const char* source) {
+  if (!p || !p->ok) return std::nullopt;
+  return Estimate{p->T_i_j, p->information, source, std::clamp(p->quality.value_or(0.0), 0.0, 1.0)};
 }
 
 }  // namespace
 
 VisionEstimates VisionEstimatesOf(const Edge& pair) {
   VisionEstimates out;
-  if (pair.diagnostics.contains("2d") || pair.diagnostics.contains("3d")) {
-    out.e2d = FromSummary(pair.diagnostics.value("2d", nlohmann::json()), "2d", "inlier_ratio");
-    out.e3d = FromSummary(pair.diagnostics.value("3d", nlohmann::json()), "3d", "fitness");
-  } else if (pair.method == "3d") {
-    out.e3d = FromEdge(pair, "3d", "fitness");
-  } else {
-    out.e2d = FromEdge(pair, "2d", "inlier_ratio");
-  }
+  out.e2d = FromPair(SubEstimate(pair, "2d"), "2d");
+  out.e3d = FromPair(SubEstimate(pair, "3d"), "3d");
   return out;
 }
 
@@ -71,20 +50,16 @@ PairDecision DecidePair(const Edge& pair, const ImuPairEstimate& imu, double gap
 
 void RecordDecision(const PairDecision& decision, const ImuPairEstimate& imu, Edge* edge) {
   const VoteResult& v = decision.vote;
-  edge->diagnostics["vote"] = {{"ok", v.ok},
-                               {"rule", v.rule},
-                               {"reason", v.reason},
-                               {"used", v.used},
-                               {"uses_vision", decision.uses_vision},
-                               {"trusted", decision.trusted},
-                               {"T_i_j", IsometryToJson(v.T_i_j)},
-                               {"information", InformationToJson(v.information)}};
-  nlohmann::json j = {{"ok", imu.ok}, {"reason", imu.reason}};
+  edge->vote = VoteRecord{v.ok, v.rule, v.reason, v.used, decision.uses_vision, decision.trusted, v.T_i_j,
+                          v.information};
+  ImuRecord r;
+  r.ok = imu.ok;
+  r.reason = imu.reason;
   if (imu.ok) {
-    j["T_i_j"] = IsometryToJson(imu.T_i_j);
-    j["velocity_i"] = {imu.velocity_i.x(), imu.velocity_i.y(), imu.velocity_i.z()};
+    r.T_i_j = imu.T_i_j;
+    r.velocity_i = imu.velocity_i;
   }
-  edge->diagnostics["imu"] = j;
+  edge->imu = r;
 }
 
 }  // namespace recon

@@ -1,6 +1,6 @@
 // The three-way trust vote (stages/imu/trust_vote.h) applied to one registered frame pair: the 2D and
 // 3D estimates read back from the pair's edge, the IMU's from ImuOdometry, and the decision written
-// onto the edge as diagnostics["vote"] (and the IMU estimate as diagnostics["imu"]).
+// onto the edge (Edge::vote, and the IMU estimate as Edge::imu).
 #pragma once
 
 #include <optional>
@@ -13,8 +13,9 @@
 
 namespace recon {
 
-// The vision estimates a pair edge carries (combined mode: diagnostics["2d"] / ["3d"]; 2d or 3d mode:
-// the edge itself). A failed estimate is nullopt. Quality: the 2D inlier ratio, the 3D ICP fitness.
+// The vision estimates a pair edge carries (combined mode: estimate_2d / estimate_3d; 2d or 3d mode:
+// the edge itself). A failed estimate is nullopt. Quality: the 2D inlier ratio, the 3D ICP fitness
+// (0 when the estimator recorded none: such an estimate is never a fallback on its own).
 struct VisionEstimates {
   std::optional<Estimate> e2d, e3d;
 };
@@ -32,8 +33,7 @@ struct PairDecision {
 // Votes over the pair's vision estimates and the IMU's; `gap_seconds` as for Vote().
 PairDecision DecidePair(const Edge& pair, const ImuPairEstimate& imu, double gap_seconds, const VoteOptions& options);
 
-// diagnostics["vote"] = {ok, rule, reason, used, T_i_j, information} and diagnostics["imu"] = {ok, reason,
-// T_i_j} on `edge`.
+// The decision as edge->vote and the IMU's estimate as edge->imu.
 void RecordDecision(const PairDecision& decision, const ImuPairEstimate& imu, Edge* edge);
 
 }  // namespace recon

@@ -91,6 +91,7 @@ Register2DResult Register2D(const FrameFeatures& fi, const FrameFeatures& fj, co
   for (int k : fit.inliers) sum += (c[static_cast<size_t>(k)].p_i - e.T_i_j * c[static_cast<size_t>(k)].p_j).squaredNorm();
   e.rmse = std::sqrt(sum / std::max<size_t>(1, fit.inliers.size()));
   d["inlier_ratio"] = c.empty() ? 0.0 : static_cast<double>(fit.inliers.size()) / c.size();
+  e.quality = d["inlier_ratio"].get<double>();
   if (prediction) {
     const Eigen::Isometry3d diff = prediction->T_i_j.inverse() * fit.T_i_j;
     d["prediction_error_m"] = TranslationM(diff);

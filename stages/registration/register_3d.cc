@@ -20,17 +20,6 @@ constexpr size_t kMinCloudPoints = 10;
 
 }  // namespace
 
-nlohmann::json EdgeSummary(const Edge& e) {
-  return {{"ok", e.ok},
-          {"reason", e.reason},
-          {"method", e.method},
-          {"T_i_j", IsometryToJson(e.T_i_j)},
-          {"information", InformationToJson(e.information)},
-          {"inliers", e.inliers},
-          {"rmse", e.rmse},
-          {"diagnostics", e.diagnostics}};
-}
-
 Register3DResult Register3D(const CloudFeatures& ci, const CloudFeatures& cj, const std::optional<PosePrediction>& init,
                             bool global_first, const GlobalOptions& global, const IcpOptions& icp, uint64_t seed) {
   Register3DResult r;
@@ -51,6 +40,7 @@ Register3DResult Register3D(const CloudFeatures& ci, const CloudFeatures& cj, co
     e.inliers = static_cast<int>(res.fitness * static_cast<double>(cj.size()) + 0.5);
     e.rmse = res.rmse;
     d["fitness"] = res.fitness;
+    e.quality = res.fitness;
     d["icp_iterations"] = res.iterations;
   };
   std::string tried;
@@ -107,22 +97,14 @@ Information6 CovarianceOf(const Information6& info) {
   return eig.eigenvectors() * inv.asDiagonal() * eig.eigenvectors().transpose();
 }
 
-constexpr char kAgreePath[] = "2d and 3d agree";
-
 }  // namespace
 
 std::optional<AgreeingPair> AgreeingPairOf(const Edge& combined) {
-  if (combined.method != "combined" || !combined.diagnostics.is_object()) return std::nullopt;
-  const std::string path = combined.diagnostics.value("path", "");
-  if (path.rfind(kAgreePath, 0) != 0) return std::nullopt;
-  const nlohmann::json& a = combined.diagnostics.at("2d");
-  const nlohmann::json& b = combined.diagnostics.at("3d");
-  AgreeingPair p;
-  p.T2d = IsometryFromJson(a.at("T_i_j"));
-  p.T3d = IsometryFromJson(b.at("T_i_j"));
-  p.info2d = InformationFromJson(a.at("information"));
-  p.info3d = InformationFromJson(b.at("information"));
-  return p;
+  if (combined.method != "combined" || combined.combination != Combination::kAgree || !combined.estimate_2d ||
+      !combined.estimate_3d)
+    return std::nullopt;
+  return AgreeingPair{combined.estimate_2d->T_i_j, combined.estimate_3d->T_i_j, combined.estimate_2d->information,
+                      combined.estimate_3d->information};
 }
 
 Calibration2d Calibrate2dVariance(const std::vector<AgreeingPair>& pairs, double factor_3d, size_t min_pairs) {
@@ -231,13 +213,15 @@ Edge CombineEstimates(const Edge& e2d, const Edge& e3d, const CloudFeatures& ci,
                       const CombineOptions& options) {
   Edge out;
   std::string path;
+  Combination how = Combination::kBothFailed;
   if (e2d.ok && e3d.ok) {
     const Eigen::Isometry3d diff = e2d.T_i_j.inverse() * e3d.T_i_j;
     const double dt = TranslationM(diff), dr = RotationDeg(diff);
     if (dt <= options.agree_translation && dr <= options.agree_rotation_deg) {
       out = options.fuse ? FuseEstimates(e2d, e3d) : e3d;
       out.method = "combined";
-      path = fmt::format("2d and 3d agree ({:.3f} m, {:.2f} deg): 3d refined from the 2d guess{}", dt, dr,
+      how = Combination::kAgree;
+      path = fmt::format("{} ({:.3f} m, {:.2f} deg): 3d refined from the 2d guess{}", kCombinationAgree, dt, dr,
                          options.fuse ? ", fused by information" : "");
     } else {
       // Judge both transforms on the same geometry: the better-aligned clouds win.
@@ -246,15 +230,18 @@ Edge CombineEstimates(const Edge& e2d, const Edge& e3d, const CloudFeatures& ci,
       const AlignmentQuality q3 = EvaluateAlignment(ci, cj, e3d.T_i_j, max_distance);
       const bool pick3 = q3.fitness > q2.fitness || (q3.fitness == q2.fitness && q3.rmse <= q2.rmse);
       out = pick3 ? e3d : e2d;
-      path = fmt::format("2d and 3d disagree ({:.3f} m, {:.2f} deg): chose {} (cloud fitness 2d {:.3f}, 3d {:.3f}; "
+      how = Combination::kDisagree;
+      path = fmt::format("{} ({:.3f} m, {:.2f} deg): chose {} (cloud fitness 2d {:.3f}, 3d {:.3f}; "
                          "rmse 2d {:.4f}, 3d {:.4f})",
-                         dt, dr, pick3 ? "3d" : "2d", q2.fitness, q3.fitness, q2.rmse, q3.rmse);
+                         kCombinationDisagree, dt, dr, pick3 ? "3d" : "2d", q2.fitness, q3.fitness, q2.rmse, q3.rmse);
     }
   } else if (e2d.ok) {
     out = e2d;
+    how = Combination::kOnly2d;
     path = "3d failed (" + e3d.reason + "): took 2d";
   } else if (e3d.ok) {
     out = e3d;
+    how = Combination::kOnly3d;
     path = "2d failed (" + e2d.reason + "): took 3d";
   } else {
     out = e2d;
@@ -262,7 +249,13 @@ Edge CombineEstimates(const Edge& e2d, const Edge& e3d, const CloudFeatures& ci,
     out.reason = "2d: " + e2d.reason + "; 3d: " + e3d.reason;
     path = "both failed";
   }
-  out.diagnostics = {{"path", path}, {"2d", EdgeSummary(e2d)}, {"3d", EdgeSummary(e3d)}};
+  // The selected estimate's own figures are in its sub-estimate; the edge keeps both and the note.
+  out.diagnostics = nlohmann::json::object();
+  out.quality.reset();
+  out.estimate_2d = EstimateOf(e2d);
+  out.estimate_3d = EstimateOf(e3d);
+  out.combination = how;
+  out.combination_note = path;
   return out;
 }
 

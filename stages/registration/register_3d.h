@@ -43,8 +43,8 @@ Edge FuseEstimates(const Edge& a, const Edge& b);
 // The pair's selected edge: both ok and agreeing -> the 3D estimate (ICP refined from the 2D guess),
 // fused with the 2D one when `fuse`;
 // disagreeing -> the one whose transform aligns the clouds better (fitness, then RMSE); one failed ->
-// the other; both failed -> a failed edge with both reasons. diagnostics["path"] says which and why,
-// diagnostics["2d"] / ["3d"] summarise both estimates.
+// the other; both failed -> a failed edge with both reasons. The edge keeps both estimates
+// (estimate_2d, estimate_3d) and which case it was (combination, with a note saying why).
 Edge CombineEstimates(const Edge& e2d, const Edge& e3d, const CloudFeatures& ci, const CloudFeatures& cj,
                       const CombineOptions& options);
 
@@ -54,7 +54,7 @@ struct AgreeingPair {
   Information6 info2d, info3d;
 };
 
-// The pair's agreeing estimates from a combined edge's diagnostics (path "2d and 3d agree"), if any.
+// The pair's agreeing estimates from a combined edge (combination kAgree), if any.
 std::optional<AgreeingPair> AgreeingPairOf(const Edge& combined);
 
 // The factor s >= 1 by which the 2D covariances must grow for the 2D-3D differences d of a session's
@@ -83,8 +83,5 @@ void RefuseCombined(double factor_2d, double factor_3d, Edge* edge);
 // real data claims ~40x too small a variance (docs/registration.md) and would otherwise hold such an
 // edge rigid in the pose graph. `edge` unchanged when its path is not an agreement.
 void UseThreeDOfAgreement(Edge* edge);
-
-// A compact JSON summary of an edge (ok, reason, T, information, inliers, rmse and key diagnostics).
-nlohmann::json EdgeSummary(const Edge& e);
 
 }  // namespace recon

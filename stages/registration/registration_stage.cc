@@ -343,7 +343,7 @@ void RegistrationStage::RunFused(SequentialStats* stats) {
                                       "covariance)",
                                       decision.vote.rule, decision.vote.reason);
         }
-        broken.diagnostics["vote"] = edge.diagnostics["vote"];
+        broken.vote = edge.vote;
         odometry_.push_back(broken);
         poses_[k] = poses_[k - 1] * broken.T_i_j;
         vision[k] = vision[k - 1] * broken.T_i_j;

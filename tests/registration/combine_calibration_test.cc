@@ -101,9 +101,10 @@ TEST(RefuseCombined, FusesAgreeingPairsWithTheFactorsAndLeavesOthersAlone) {
   e3d.information = pairs[0].info3d;
   Edge combined = FuseEstimates(e2d, e3d);
   combined.method = "combined";
-  combined.diagnostics = {{"path", "2d and 3d agree (0.001 m, 0.10 deg): 3d refined from the 2d guess"},
-                          {"2d", EdgeSummary(e2d)},
-                          {"3d", EdgeSummary(e3d)}};
+  combined.combination = Combination::kAgree;
+  combined.combination_note = "2d and 3d agree (0.001 m, 0.10 deg): 3d refined from the 2d guess";
+  combined.estimate_2d = EstimateOf(e2d);
+  combined.estimate_3d = EstimateOf(e3d);
   const auto distance = [](const Eigen::Isometry3d& a, const Eigen::Isometry3d& b) {
     return (a.inverse() * b).translation().norm();
   };
@@ -119,7 +120,8 @@ TEST(RefuseCombined, FusesAgreeingPairsWithTheFactorsAndLeavesOthersAlone) {
   EXPECT_DOUBLE_EQ(towards_3d.diagnostics["variance_factors"]["2d"].get<double>(), 1e8);
   // A pair that did not agree is left as it was.
   Edge chose = combined;
-  chose.diagnostics["path"] = "2d and 3d disagree (0.100 m, 4.00 deg): chose 3d";
+  chose.combination = Combination::kDisagree;
+  chose.combination_note = "2d and 3d disagree (0.100 m, 4.00 deg): chose 3d";
   const Eigen::Isometry3d before = chose.T_i_j;
   RefuseCombined(1e8, 1.0, &chose);
   EXPECT_EQ(before.matrix(), chose.T_i_j.matrix());
@@ -128,8 +130,8 @@ TEST(RefuseCombined, FusesAgreeingPairsWithTheFactorsAndLeavesOthersAlone) {
   // Unchecked 2D information (too few agreeing pairs): the 3D estimate and information alone.
   Edge alone = combined;
   UseThreeDOfAgreement(&alone);
-  EXPECT_EQ(alone.T_i_j.matrix(), IsometryFromJson(EdgeSummary(e3d).at("T_i_j")).matrix());
-  EXPECT_TRUE(alone.information.isApprox(InformationFromJson(EdgeSummary(e3d).at("information"))));
+  EXPECT_EQ(alone.T_i_j.matrix(), e3d.T_i_j.matrix());
+  EXPECT_TRUE(alone.information.isApprox(e3d.information));
   EXPECT_GT(distance(combined.T_i_j, e3d.T_i_j), 1e-6) << "the fusion had moved off the 3D estimate";
   EXPECT_TRUE(alone.diagnostics.contains("fusion"));
   Edge chose_alone = chose;

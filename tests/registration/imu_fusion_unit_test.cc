@@ -128,11 +128,13 @@ Edge PairEdge(const Eigen::Isometry3d& T2d, const Eigen::Isometry3d& T3d) {
   e3d.T_i_j = T3d;
   e2d.information = Information6::Identity() * 1e4;
   e3d.information = Information6::Identity() * 2e4;
-  e2d.diagnostics["inlier_ratio"] = 0.8;
-  e3d.diagnostics["fitness"] = 0.9;
+  e2d.quality = 0.8;
+  e3d.quality = 0.9;
   Edge pair = e3d;
   pair.method = "combined";
-  pair.diagnostics = {{"2d", EdgeSummary(e2d)}, {"3d", EdgeSummary(e3d)}};
+  pair.estimate_2d = EstimateOf(e2d);
+  pair.estimate_3d = EstimateOf(e3d);
+  pair.combination = Combination::kAgree;
   return pair;
 }
 
@@ -160,6 +162,20 @@ TEST(PairVoteTest, ReadsBothVisionEstimatesFromTheEdge) {
   EXPECT_NEAR(v.e2d->T_i_j.translation().x(), 0.02, 1e-12);
 }
 
+TEST(PairVoteTest, AnEstimateWithoutQualityIsNeverAFallback) {
+  // 2D and 3D disagree and there is no IMU: the vote falls back to the better vision estimate that
+  // passes its quality gate. A 3D estimate that recorded no fitness must not win as if it were perfect.
+  Edge pair = PairEdge(Moved(0.02, 1), Moved(0.30, 12));
+  const PairDecision with_quality = DecidePair(pair, ImuPairEstimate(), 10.0, VoteOptions());
+  EXPECT_EQ(with_quality.vote.rule, "3d_fallback") << with_quality.vote.reason;
+  pair.estimate_3d->quality.reset();
+  const VisionEstimates v = VisionEstimatesOf(pair);
+  ASSERT_TRUE(v.e3d);
+  EXPECT_EQ(v.e3d->quality, 0.0);
+  const PairDecision without = DecidePair(pair, ImuPairEstimate(), 10.0, VoteOptions());
+  EXPECT_EQ(without.vote.rule, "2d_fallback") << without.vote.reason;
+}
+
 TEST(PairVoteTest, AgreeingImuVotesButAddsNoInformationToVision) {
   const Edge pair = PairEdge(Moved(0.020, 1.0), Moved(0.021, 1.0));
   const PairDecision d = DecidePair(pair, ImuAt(Moved(0.025, 1.3)), 0.033, VoteOptions());
@@ -177,15 +193,28 @@ TEST(PairVoteTest, AgreeingImuVotesButAddsNoInformationToVision) {
 TEST(PairVoteTest, VisionFailureLeavesTheImuAloneAndUntrusted) {
   Edge failed;
   failed.method = "combined";
-  failed.diagnostics = {{"2d", {{"ok", false}}}, {"3d", {{"ok", false}}}};
+  failed.estimate_2d = PairEstimate();
+  failed.estimate_3d = PairEstimate();
+  failed.combination = Combination::kBothFailed;
+  failed.combination_note = "both failed";
   const PairDecision d = DecidePair(failed, ImuAt(Moved(0.02, 1)), 0.2, VoteOptions());
   EXPECT_EQ(d.vote.rule, "single");
   EXPECT_FALSE(d.uses_vision);
   EXPECT_FALSE(d.trusted);
   Edge recorded = failed;
   RecordDecision(d, ImuAt(Moved(0.02, 1)), &recorded);
-  EXPECT_EQ(recorded.diagnostics["vote"]["rule"], "single");
-  EXPECT_TRUE(recorded.diagnostics["imu"]["ok"].get<bool>());
+  ASSERT_TRUE(recorded.vote && recorded.imu);
+  EXPECT_EQ(recorded.vote->rule, "single");
+  EXPECT_TRUE(recorded.imu->ok);
+  // The JSON form keeps them under diagnostics, and reads back.
+  const nlohmann::json j = EdgeToJson(recorded);
+  EXPECT_EQ(j["diagnostics"]["vote"]["rule"], "single");
+  EXPECT_TRUE(j["diagnostics"]["imu"]["ok"].get<bool>());
+  const Edge back = EdgeFromJson(j);
+  ASSERT_TRUE(back.vote && back.imu);
+  EXPECT_EQ(back.vote->rule, "single");
+  EXPECT_EQ(back.imu->T_i_j.matrix(), recorded.imu->T_i_j.matrix());
+  EXPECT_EQ(EdgeToJson(back), j);
 }
 
 TEST(PairVoteTest, ImuDisagreeingWithTwoAgreeingVisionEstimatesIsDropped) {
