@@ -10,6 +10,13 @@ recon_add_shared_test(core_shared_test SOURCES core/image_io_teddy_test.cc DEPS 
 recon_add_test(cache_test SOURCES cache/cache_test.cc DEPS recon_cache)
 recon_add_test(config_test SOURCES config/config_test.cc DEPS recon_config)
 
+# The folders' layering (core, cache, config -> stages -> run -> cli; eval, compare and report above the
+# lower layer only), checked on every #include and CMake link; prints each violation as file:line.
+find_package(Python3 COMPONENTS Interpreter REQUIRED)
+add_test(NAME layering COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/layering/check_layers.py
+                                ${PROJECT_SOURCE_DIR})
+set_tests_properties(layering PROPERTIES LABELS fast TIMEOUT 60)
+
 add_subdirectory(synth)
 add_subdirectory(eval)
 add_subdirectory(depth_filter)

@@ -8,10 +8,10 @@
 #include <map>
 #include <opencv2/core.hpp>
 
+#include "pipeline/core/cloud_blob.h"
+#include "pipeline/core/features_blob.h"
 #include "pipeline/core/hash.h"
 #include "pipeline/core/image_io.h"
-#include "stages/features/cloud_features.h"
-#include "stages/features/orb_features.h"
 
 namespace recon {
 

@@ -13,7 +13,7 @@
 
 #include "pipeline/config/options.h"
 #include "pipeline/core/camera.h"
-#include "pipeline/eval/association.h"
+#include "pipeline/core/association.h"
 
 namespace recon {
 

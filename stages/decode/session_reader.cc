@@ -6,11 +6,11 @@
 #include <algorithm>
 #include <cmath>
 
+#include "pipeline/core/association.h"
 #include "pipeline/core/error.h"
 #include "pipeline/core/fs.h"
 #include "pipeline/core/text.h"
 #include "pipeline/core/trajectory_io.h"
-#include "pipeline/eval/trajectory_metrics.h"
 #include "stages/decode/imu_reader.h"
 #include "stages/decode/sensor_presets.h"
 #include "stages/decode/session.h"

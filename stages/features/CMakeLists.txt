@@ -9,7 +9,7 @@ recon_add_module(stage_features_core
 # recon binary, loaded only when that backend runs (cloud_pcl_backend.h): linked into every process,
 # PCL's relocations took ~55 ms of each start.
 recon_add_module(stage_cloud_core
-  SOURCES cloud_features.cc cloud_fpfh.cc cloud_blob.cc cloud_pcl_backend.cc
+  SOURCES cloud_features.cc cloud_fpfh.cc cloud_pcl_backend.cc
   PUBLIC_DEPS recon_config recon_core opencv_core Eigen3::Eigen
   PRIVATE_DEPS recon_xxhash fmt::fmt ${CMAKE_DL_LIBS})
 add_library(recon_pcl SHARED cloud_pcl_reference.cc)

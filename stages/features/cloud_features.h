@@ -11,13 +11,12 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 
-#include <array>
 #include <string>
-#include <string_view>
 #include <vector>
 
 #include "pipeline/config/options.h"
 #include "pipeline/core/camera.h"
+#include "pipeline/core/cloud_blob.h"  // CloudFeatures, FpfhDescriptor and the cache blob
 
 namespace recon {
 
@@ -37,23 +36,6 @@ struct CloudOptions {
   void Check() const;  // throws OptionError(field, message)
 };
 
-constexpr int kFpfhSize = 33;
-using FpfhDescriptor = std::array<float, kFpfhSize>;
-
-// A keyframe's cloud in its camera frame. Index k refers to the same point in every vector.
-struct CloudFeatures {
-  double voxel_size = 0;                          // m, leaf size it was built with
-  std::vector<Eigen::Vector3f> points;            // m, camera frame
-  std::vector<Eigen::Vector3f> normals;           // unit, oriented towards the camera
-  std::vector<float> intensity;                   // [0, 1], mean of the voxel's pixels (0.299 R + 0.587 G + 0.114 B)
-  std::vector<Eigen::Vector3f> colour_gradient;   // d_p of Park et al. eq. 10: intensity gradient on the tangent plane, 1/m
-  std::vector<FpfhDescriptor> fpfh;               // one histogram per point, or none (cloud.fpfh: on_demand)
-  double fpfh_radius = 0;                         // m, the radius of `fpfh`, or to compute them at
-
-  size_t size() const { return points.size(); }
-  bool has_fpfh() const { return fpfh.size() == points.size(); }
-};
-
 // Builds a keyframe's cloud from a BGR image and its filtered depth (CV_32FC1, metres, 0 invalid),
 // with the undistorted intrinsics K. Points whose normal (or, with cloud.fpfh "always", FPFH) cannot
 // be estimated (too few neighbours) are dropped. With "on_demand" (the default) the cloud has no FPFH:
@@ -70,9 +52,5 @@ bool IsUsableFpfh(const FpfhDescriptor& h);
 // Points with an all-zero histogram (no neighbour) stay, and global registration skips them. No-op
 // when the cloud has its FPFH, or has no radius or normals to compute them from.
 void EnsureFpfh(CloudFeatures* cloud);
-
-// Versioned binary blob ("RCLD" magic, version, checksum) for the cache.
-std::string EncodeCloud(const CloudFeatures& cloud);
-bool DecodeCloud(std::string_view bytes, CloudFeatures* cloud, std::string* error);
 
 }  // namespace recon

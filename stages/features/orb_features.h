@@ -2,16 +2,11 @@
 // spread over the image by grid bucketing and back-projected to 3D with the filtered depth.
 #pragma once
 
-#include <Eigen/Core>
 #include <opencv2/core.hpp>
-
-#include <cstdint>
-#include <string>
-#include <string_view>
-#include <vector>
 
 #include "pipeline/config/options.h"
 #include "pipeline/core/camera.h"
+#include "pipeline/core/features_blob.h"  // FrameFeatures, Keypoint and the cache blob
 
 namespace recon {
 
@@ -31,35 +26,9 @@ struct OrbOptions {
   void Check() const;  // throws OptionError(field, message)
 };
 
-// One keypoint, in pixels of the (undistorted) colour image.
-struct Keypoint {
-  float x = 0, y = 0;      // px
-  float size = 0;          // diameter of the meaningful neighbourhood, px
-  float angle = 0;         // orientation, degrees
-  float response = 0;      // detector response
-  int32_t octave = 0;      // pyramid level it was found on
-};
-
-// The features of one frame. Index k refers to the same feature in every vector / descriptor row.
-struct FrameFeatures {
-  int width = 0, height = 0;                 // image size, px
-  std::vector<Keypoint> keypoints;
-  cv::Mat descriptors;                       // N x 32, CV_8UC1 (256-bit rBRIEF)
-  std::vector<Eigen::Vector3f> points;       // camera-frame 3D point (m); zero where !has_depth[k]
-  std::vector<uint8_t> has_depth;            // 1 when the keypoint's depth was valid
-
-  size_t size() const { return keypoints.size(); }
-  size_t WithDepth() const;
-};
-
 // Extracts ORB features from a BGR image and back-projects them with `depth_m` (CV_32FC1, metres,
 // 0 = invalid) through `K` (an undistorted pinhole). Keypoints without valid depth are kept (for 2D
 // use) and flagged. Deterministic.
 FrameFeatures ExtractOrb(const cv::Mat& bgr, const cv::Mat& depth_m, const Intrinsics& K, const OrbOptions& options);
-
-// Versioned binary blob ("RORB" magic, version) of a FrameFeatures, for the cache.
-std::string EncodeFeatures(const FrameFeatures& f);
-// Inverse of EncodeFeatures; false (with a reason) for bytes that are not such a blob.
-bool DecodeFeatures(std::string_view bytes, FrameFeatures* f, std::string* error);
 
 }  // namespace recon

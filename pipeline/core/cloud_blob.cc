@@ -1,11 +1,12 @@
 // The cache blob of a keyframe cloud (EncodeCloud / DecodeCloud).
+#include "pipeline/core/cloud_blob.h"
+
 #include <cstdint>
 #include <cstring>
 #include <stdexcept>
 #include <string>
 
 #include "pipeline/core/hash.h"
-#include "stages/features/cloud_features.h"
 
 namespace recon {
 
