@@ -1,6 +1,7 @@
 add_executable(recon main.cc cmd_eval.cc cmd_inspect.cc cmd_run.cc cmd_synth.cc cmd_report.cc)
 target_compile_options(recon PRIVATE ${RECON_WARNINGS})
-target_link_libraries(recon PRIVATE recon_pipeline recon_eval recon_synth CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(recon PRIVATE recon_pipeline recon_manifest recon_eval recon_synth CLI11::CLI11
+                                    nlohmann_json::nlohmann_json)
 target_link_libraries(recon PRIVATE recon_report)
 target_sources(recon PRIVATE cmd_compare.cc cmd_batch.cc)
 target_link_libraries(recon PRIVATE recon_compare)

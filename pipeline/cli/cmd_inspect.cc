@@ -6,12 +6,13 @@
 #include <algorithm>
 #include <filesystem>
 #include <iterator>
+#include <optional>
 
 #include "pipeline/cli/commands.h"
 #include "pipeline/core/error.h"
 #include "pipeline/core/fs.h"
+#include "pipeline/manifest/run_manifest.h"
 #include "pipeline/run/run_folder.h"
-#include "pipeline/run/run_manifest.h"
 
 namespace recon {
 namespace {
@@ -82,42 +83,44 @@ Action AddInspectCommand(CLI::App* app, Logger*) {
       nlohmann::json item = {{"name", r.name}};
       std::string line;
       if (r.complete) {
-        const nlohmann::json m = ReadRunManifest(*r.complete);
-        item["status"] = m.value("status", "?");
+        const RunManifest m = ReadRunManifest(*r.complete);
+        const std::string status = m.status.empty() ? "?" : m.status;
+        const size_t frames = m.frames_used.value_or(0);
+        item["status"] = status;
         item["dir"] = r.complete->string();
-        item["session"] = m.value("session", nlohmann::json::object()).value("path", "");
-        item["frames"] = m.value("frames_used", 0);
-        item["seconds"] = m.value("seconds", 0.0);
-        item["until"] = m.value("until", "");
-        line = fmt::format("  {:<24} {}  {} frames  {:.2f}s  {}", r.name, m.value("status", "?"),
-                           m.value("frames_used", 0), m.value("seconds", 0.0), item["session"].get<std::string>());
-        if (m.contains("metrics") && m["metrics"].contains("ate_m"))
-          line += fmt::format("  ATE {:.4f} m", m["metrics"]["ate_m"]["rmse"].get<double>());
+        item["session"] = m.session.is_object() ? m.session.value("path", "") : "";
+        item["frames"] = frames;
+        item["seconds"] = m.seconds;
+        item["until"] = m.until;
+        line = fmt::format("  {:<24} {}  {} frames  {:.2f}s  {}", r.name, status, frames, m.seconds,
+                           item["session"].get<std::string>());
+        if (m.metrics.contains("ate_m"))
+          line += fmt::format("  ATE {:.4f} m", m.metrics["ate_m"]["rmse"].get<double>());
         item["stages"] = nlohmann::json::array();
-        for (const auto& s : m.value("stages", nlohmann::json::array())) {
-          item["stages"].push_back({{"name", s["name"]}, {"items", s["items"]}, {"hits", s["hits"]},
-                                    {"computed", s["computed"]}, {"digest", s["digest"]}});
+        for (const StageRecord& s : m.stages) {
+          item["stages"].push_back(
+              {{"name", s.name}, {"items", s.items}, {"hits", s.hits}, {"computed", s.computed}, {"digest", s.digest}});
           if (!run->empty())
-            line += fmt::format("\n    {:<14} {:>6} items {:>6} hits {:>6} computed  key digest {}",
-                                s["name"].get<std::string>(), s["items"].get<size_t>(), s["hits"].get<size_t>(),
-                                s["computed"].get<size_t>(), s["digest"].get<std::string>());
+            line += fmt::format("\n    {:<14} {:>6} items {:>6} hits {:>6} computed  key digest {}", s.name, s.items,
+                                s.hits, s.computed, s.digest);
         }
       } else {
         item["status"] = "failed";
         line = fmt::format("  {:<24} failed (no complete run)", r.name);
       }
       if (r.failure) {
-        // The failed attempt: what failed, where, and where its record and partial outputs are.
-        const nlohmann::json f = nlohmann::json::parse(TryReadFile(*r.failure).value_or(""), nullptr, false);
-        const nlohmann::json error = f.is_object() ? f.value("error", nlohmann::json::object()) : nlohmann::json::object();
+        // The failed attempt: what failed, where, and where its record and partial outputs are (an
+        // unreadable record shows as an attempt without details).
+        const std::optional<RunManifest> f = TryReadManifest(*r.failure);
+        const RunError error = f && f->error ? *f->error : RunError{};
         item["last_failure"] = {{"manifest", r.failure->string()},
-                                {"started", f.is_object() ? f.value("started", "") : ""},
-                                {"stage", error.value("stage", "")},
-                                {"exit_code", error.value("exit_code", 0)},
-                                {"message", error.value("message", "")}};
+                                {"started", f ? f->started : ""},
+                                {"stage", error.stage},
+                                {"exit_code", error.exit_code},
+                                {"message", error.message}};
         line += fmt::format("\n    {} attempt failed{} (exit {}): {}  [{}]", r.complete ? "a later" : "the",
-                            error.value("stage", "").empty() ? "" : " in " + error.value("stage", ""),
-                            error.value("exit_code", 0), error.value("message", "?"), r.failure->string());
+                            error.stage.empty() ? "" : " in " + error.stage, error.exit_code,
+                            f && f->error ? error.message : "?", r.failure->string());
       }
       out["runs"].push_back(item);
       text += line + "\n";

@@ -24,20 +24,19 @@ const nlohmann::json& NullJson() {
   return kNull;
 }
 
+// Stage `name`'s record as run.json holds it, for the comparators (null when the run lacks it).
+// RunInfo's record and manifest are the same file, so the typed stages index the JSON ones.
 const nlohmann::json& FindStage(const RunInfo& run, const std::string& name) {
-  const nlohmann::json& stages = run.manifest["stages"];
-  if (stages.is_array())
-    for (const nlohmann::json& s : stages)
-      if (s.is_object() && s.value("name", "") == name) return s;
+  const std::vector<StageRecord>& stages = run.record.stages;
+  for (size_t i = 0; i < stages.size(); ++i)
+    if (stages[i].name == name) return run.manifest["stages"][i];
   return NullJson();
 }
 
 std::vector<std::string> StageNamesOf(const RunInfo& run) {
   std::vector<std::string> names;
-  const nlohmann::json& stages = run.manifest["stages"];
-  if (stages.is_array())
-    for (const nlohmann::json& s : stages)
-      if (s.is_object() && s.contains("name") && s["name"].is_string()) names.push_back(s["name"].get<std::string>());
+  for (const StageRecord& s : run.record.stages)
+    if (!s.name.empty()) names.push_back(s.name);
   return names;
 }
 
@@ -61,19 +60,22 @@ std::string Text(const nlohmann::json& j, const char* key) {
   return j[key].is_string() ? j[key].get<std::string>() : j[key].dump();
 }
 
-StageComparison BaseComparison(const std::string& name, const nlohmann::json& sa, const nlohmann::json& sb) {
+// The keys, digests and times of a stage in A and B (nullptr: the run lacks the stage).
+StageComparison BaseComparison(const std::string& name, const StageRecord* sa, const StageRecord* sb) {
   StageComparison s;
   s.name = name;
-  const bool ha = sa.is_object(), hb = sb.is_object();
-  const auto items_a = StageItems(sa), items_b = StageItems(sb);
-  s.items_a = items_a.size();
-  s.items_b = items_b.size();
-  s.digest_a = Text(sa, "digest");
-  s.digest_b = Text(sb, "digest");
-  s.seconds_a = ha ? sa.value("seconds", 0.0) : 0.0;
-  s.seconds_b = hb ? sb.value("seconds", 0.0) : 0.0;
-  for (size_t k = 0; k < std::max(items_a.size(), items_b.size()); ++k)
-    if (k >= items_a.size() || k >= items_b.size() || items_a[k].second != items_b[k].second) ++s.differing_items;
+  const bool ha = sa != nullptr, hb = sb != nullptr;
+  const std::vector<std::string> none;
+  const std::vector<std::string>& keys_a = ha ? sa->keys : none;
+  const std::vector<std::string>& keys_b = hb ? sb->keys : none;
+  s.items_a = keys_a.size();
+  s.items_b = keys_b.size();
+  s.digest_a = ha ? sa->digest : "";
+  s.digest_b = hb ? sb->digest : "";
+  s.seconds_a = ha ? sa->seconds : 0.0;
+  s.seconds_b = hb ? sb->seconds : 0.0;
+  for (size_t k = 0; k < std::max(keys_a.size(), keys_b.size()); ++k)
+    if (k >= keys_a.size() || k >= keys_b.size() || keys_a[k] != keys_b[k]) ++s.differing_items;
   if (!ha || !hb) {
     s.status = ha ? "only in A" : "only in B";
   } else {
@@ -88,7 +90,7 @@ StageComparison BaseComparison(const std::string& name, const nlohmann::json& sa
 
 std::vector<std::string> SectionsOf(const Comparison& c, const std::string& stage) {
   for (const RunInfo* r : {&c.b, &c.a}) {
-    const nlohmann::json s = r->manifest.value("stage_sections", nlohmann::json::object());
+    const nlohmann::json& s = r->record.stage_sections;
     if (s.is_object() && s.contains(stage) && s[stage].is_array()) {
       std::vector<std::string> out;
       for (const auto& v : s[stage])
@@ -105,12 +107,14 @@ Divergence Explain(const Comparison& c, const StageComparison& s, const Cache* c
                    const std::map<std::string, std::string>& key_owner) {
   Divergence d;
   d.stage = s.name;
-  const nlohmann::json& sa = FindStage(c.a, s.name);
-  const nlohmann::json& sb = FindStage(c.b, s.name);
-  if (!sa.is_object() || !sb.is_object()) {
-    d.reasons.push_back(fmt::format("the stage ran only in {}", sa.is_object() ? "A" : "B"));
+  const StageRecord* ra = c.a.record.Stage(s.name);
+  const StageRecord* rb = c.b.record.Stage(s.name);
+  if (ra == nullptr || rb == nullptr) {
+    d.reasons.push_back(fmt::format("the stage ran only in {}", ra != nullptr ? "A" : "B"));
     return d;
   }
+  const nlohmann::json& sa = FindStage(c.a, s.name);
+  const nlohmann::json& sb = FindStage(c.b, s.name);
   const auto items_a = StageItems(sa), items_b = StageItems(sb);
   if (items_a.size() != items_b.size())
     d.reasons.push_back(fmt::format("items: {} -> {}", items_a.size(), items_b.size()));
@@ -147,8 +151,8 @@ Divergence Explain(const Comparison& c, const StageComparison& s, const Cache* c
   for (const CompareRow& row : c.config_diff)
     for (const std::string& sec : sections)
       if (row.label.rfind(sec + ".", 0) == 0) d.reasons.push_back(fmt::format("{}: {} -> {}", row.label, row.a, row.b));
-  if (sa.value("version", 0) != sb.value("version", 0))
-    d.reasons.push_back(fmt::format("stage version {} -> {}", sa.value("version", 0), sb.value("version", 0)));
+  if (ra->version != rb->version)
+    d.reasons.push_back(fmt::format("stage version {} -> {}", ra->version, rb->version));
   return d;
 }
 
@@ -188,22 +192,22 @@ RunInfo LoadRun(const fs::path& dir) {
   RunInfo r;
   r.dir = dir;
   r.failed = IsFailedRunDir(dir);
-  const fs::path file = dir / (r.failed ? kFailedManifestName : "run.json");
+  const fs::path file = dir / (r.failed ? kFailedManifestName : kRunManifestName);
   if (!fs::exists(file)) throw InputError(file.string() + ": missing (not a run folder: expected WORK/runs/NAME)");
   if (!r.failed) r.later_failure = LatestFailure(dir);
-  r.manifest = nlohmann::json::parse(ReadInputFile(file), nullptr, false);
-  if (r.manifest.is_discarded() || !r.manifest.is_object())
-    throw InputError(file.string() + ": not a valid run manifest (JSON)");
-  if (!r.manifest.contains("stages") || !r.manifest["stages"].is_array())
+  ManifestFile m = ReadManifestFile(file);
+  if (!m.json.contains("stages"))
     throw InputError(file.string() + ": not a run manifest (no \"stages\" list)");
-  r.name = r.manifest.value("run", dir.filename().string());
+  r.record = std::move(m.manifest);
+  r.manifest = std::move(m.json);
+  r.name = r.record.run.empty() ? dir.filename().string() : r.record.run;
   // The cache beside the run folder (WORK/runs/NAME -> WORK/cache), else the one run.json names.
   std::error_code ec;
   const fs::path beside = fs::absolute(dir, ec).lexically_normal().parent_path().parent_path() / "cache";
-  const fs::path named = fs::path(r.manifest.value("work_dir", "")) / "cache";
+  const fs::path named = fs::path(r.record.work_dir) / "cache";
   if (fs::is_directory(beside, ec)) {
     r.cache_root = beside;
-  } else if (!r.manifest.value("work_dir", "").empty() && fs::is_directory(named, ec)) {
+  } else if (!r.record.work_dir.empty() && fs::is_directory(named, ec)) {
     r.cache_root = named;
   }
   return r;
@@ -220,25 +224,26 @@ Comparison CompareRuns(const fs::path& run_a, const fs::path& run_b, const Compa
   const Cache* ca = cache_a.get();
   const Cache* cb = cache_b ? cache_b.get() : (c.b.cache_root ? ca : nullptr);
 
-  const nlohmann::json& ma = c.a.manifest;
-  const nlohmann::json& mb = c.b.manifest;
-  const nlohmann::json sess_a = ma.value("session", nlohmann::json::object());
-  const nlohmann::json sess_b = mb.value("session", nlohmann::json::object());
+  const RunManifest& ma = c.a.record;
+  const RunManifest& mb = c.b.record;
+  const nlohmann::json& sess_a = ma.session;
+  const nlohmann::json& sess_b = mb.session;
   c.run_rows.push_back({"run", c.a.name, c.b.name, ""});
   const auto status = [](const RunInfo& r) {
-    const nlohmann::json error = r.manifest.value("error", nlohmann::json::object());
-    return r.failed ? "failed" + (error.value("stage", "").empty() ? "" : " in " + error.value("stage", ""))
-                    : r.manifest.value("status", "?");
+    const std::string stage = r.record.error ? r.record.error->stage : "";
+    if (r.failed) return "failed" + (stage.empty() ? "" : " in " + stage);
+    return r.record.status.empty() ? std::string("?") : r.record.status;
   };
   c.run_rows.push_back({"status", status(c.a), status(c.b),
                         c.b.later_failure ? "a later attempt of B failed: " + c.b.later_failure->string() : ""});
   c.run_rows.push_back({"session", Text(sess_a, "path"), Text(sess_b, "path"),
                         Text(sess_a, "path") == Text(sess_b, "path") ? "" : "different session folders"});
-  c.run_rows.push_back(NumberRow("frames used", ma.value("frames_used", 0.0), mb.value("frames_used", 0.0), 0));
-  c.run_rows.push_back(NumberRow("total time", ma.value("seconds", 0.0), mb.value("seconds", 0.0), 2, " s"));
-  c.run_rows.push_back({"recon version", Text(ma, "recon_version"), Text(mb, "recon_version"), ""});
-  for (const OptionChange& o : DiffOptionMaps(FlattenConfig(ma.value("config", nlohmann::json::object())),
-                                              FlattenConfig(mb.value("config", nlohmann::json::object()))))
+  const auto frames_used = [](const RunManifest& m) { return static_cast<double>(m.frames_used.value_or(0)); };
+  c.run_rows.push_back(NumberRow("frames used", frames_used(ma), frames_used(mb), 0));
+  c.run_rows.push_back(NumberRow("total time", ma.seconds, mb.seconds, 2, " s"));
+  c.run_rows.push_back({"recon version", ma.recon_version, mb.recon_version, ""});
+  const auto config = [](const RunManifest& m) { return m.config.is_object() ? m.config : nlohmann::json::object(); };
+  for (const OptionChange& o : DiffOptionMaps(FlattenConfig(config(ma)), FlattenConfig(config(mb))))
     c.config_diff.push_back({o.key, o.a, o.b, ""});
 
   std::map<std::string, std::string> key_owner;
@@ -255,7 +260,7 @@ Comparison CompareRuns(const fs::path& run_a, const fs::path& run_b, const Compa
   for (const std::string& name : order) {
     const nlohmann::json& sa = FindStage(c.a, name);
     const nlohmann::json& sb = FindStage(c.b, name);
-    StageComparison s = BaseComparison(name, sa, sb);
+    StageComparison s = BaseComparison(name, c.a.record.Stage(name), c.b.record.Stage(name));
     if (!sa.is_object() && !sb.is_object()) s.status = "no stage record";
     if (!s.identical() && s.status != "no stage record" && !c.divergence)
       c.divergence = Explain(c, s, ca, cb, key_owner);
@@ -281,9 +286,9 @@ nlohmann::json ComparisonToJson(const Comparison& c) {
   auto run = [](const RunInfo& r) {
     return nlohmann::json{{"dir", r.dir.string()},
                           {"name", r.name},
-                          {"session", r.manifest.value("session", nlohmann::json::object()).value("path", "")},
-                          {"status", r.manifest.value("status", "")},
-                          {"seconds", r.manifest.value("seconds", 0.0)}};
+                          {"session", r.record.session.is_object() ? r.record.session.value("path", "") : ""},
+                          {"status", r.record.status},
+                          {"seconds", r.record.seconds}};
   };
   nlohmann::json j = {{"a", run(c.a)},
                       {"b", run(c.b)},
@@ -312,7 +317,7 @@ nlohmann::json ComparisonToJson(const Comparison& c) {
                            {"rows", rows(s.rows)},
                            {"notes", s.notes},
                            {"values", s.values}});
-  const double ta = c.a.manifest.value("seconds", 0.0), tb = c.b.manifest.value("seconds", 0.0);
+  const double ta = c.a.record.seconds, tb = c.b.record.seconds;
   j["timings"] = {{"seconds_a", ta}, {"seconds_b", tb}, {"time_ratio", ta > 0 ? tb / ta : 0.0}};
   return j;
 }

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "pipeline/core/log.h"
+#include "pipeline/manifest/run_manifest.h"
 
 namespace recon {
 
@@ -65,7 +66,8 @@ struct Divergence {
 struct RunInfo {
   std::filesystem::path dir;
   std::string name;
-  nlohmann::json manifest;                          // run.json, or a failed attempt's run.failed.json
+  RunManifest record;                               // run.json, or a failed attempt's run.failed.json
+  nlohmann::json manifest;                          // the same as written (the comparators' stage records)
   bool failed = false;                              // a failed attempt's folder (WORK/runs/NAME.failed)
   // The manifest of a failed attempt made after this complete run (LatestFailure), if any.
   std::optional<std::filesystem::path> later_failure;

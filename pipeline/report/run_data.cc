@@ -12,6 +12,7 @@
 #include "pipeline/core/fs.h"
 #include "pipeline/core/trajectory_io.h"
 #include "pipeline/eval/association.h"
+#include "pipeline/manifest/run_layout.h"
 
 namespace recon::report {
 namespace {
@@ -113,18 +114,14 @@ void FillSeries(const std::vector<PoseError>& per_pose, const std::vector<RpePai
 }
 
 // The run's mesh file name: an output ending in .glb, else mesh.glb.
-std::string MeshFileOf(const nlohmann::json& run) {
-  if (run.contains("outputs") && run["outputs"].is_object())
-    for (const auto& [key, value] : run["outputs"].items())
-      if (value.is_string()) {
-        const std::string f = value.get<std::string>();
-        if (f.size() > 4 && f.compare(f.size() - 4, 4, ".glb") == 0) return f;
-      }
+std::string MeshFileOf(const RunManifest& run) {
+  for (const auto& [name, file] : run.outputs)
+    if (file.size() > 4 && file.compare(file.size() - 4, 4, ".glb") == 0) return file;
   return "mesh.glb";
 }
 
 void LoadMesh(RunData* d, bool embed, size_t max_bytes) {
-  const fs::path path = d->run_dir / MeshFileOf(d->run);
+  const fs::path path = d->run_dir / MeshFileOf(d->manifest);
   std::error_code ec;
   if (!fs::is_regular_file(path, ec)) {
     d->mesh_note = "This run has no mesh (" + path.filename().string() +
@@ -224,21 +221,24 @@ std::vector<RpePair> RelativePoseErrors(const std::vector<StampedPose>& groundtr
 RunData LoadRunData(const fs::path& run_dir, bool embed_mesh, size_t max_mesh_bytes) {
   RunData d;
   d.run_dir = run_dir;
-  const fs::path manifest = run_dir / "run.json";
+  const fs::path manifest = run_dir / kRunManifestName;
   std::error_code ec;
   if (!fs::is_regular_file(manifest, ec)) {
-    const bool failed = fs::exists(run_dir / "run.failed.json", ec);
+    const bool failed = fs::exists(run_dir / kFailedManifestName, ec);
     throw InputError(fmt::format("{}: not found ({}a run folder is WORK/runs/NAME, written by `recon run`)",
                                  manifest.string(), failed ? "the run failed, see run.failed.json; " : ""));
   }
+  ManifestFile file;
   try {
-    d.run = nlohmann::json::parse(ReadInputFile(manifest));
-  } catch (const nlohmann::json::exception& e) {
-    throw InputError(fmt::format("{}: not valid JSON ({})", manifest.string(), e.what()));
+    file = ReadManifestFile(manifest);
+  } catch (const ManifestSyntaxError& e) {  // worded as the report always has
+    if (e.parse_error().empty()) throw InputError(manifest.string() + ": expected a JSON object");
+    throw InputError(fmt::format("{}: not valid JSON ({})", manifest.string(), e.parse_error()));
   }
-  if (!d.run.is_object()) throw InputError(manifest.string() + ": expected a JSON object");
+  d.manifest = std::move(file.manifest);
+  d.run = std::move(file.json);
 
-  const nlohmann::json session = d.run.value("session", nlohmann::json::object());
+  const nlohmann::json& session = d.manifest.session;
   if (session.is_object() && session.contains("groundtruth") && session["groundtruth"].is_string() &&
       session.contains("path") && session["path"].is_string()) {
     d.groundtruth_path = fs::path(session["path"].get<std::string>()) / session["groundtruth"].get<std::string>();
@@ -279,7 +279,7 @@ RunData LoadRunData(const fs::path& run_dir, bool embed_mesh, size_t max_mesh_by
 
   std::optional<Alignment> est_alignment;
   std::vector<PoseError> est_per_pose;
-  EvalOptions est_options = OptionsOf(d.eval.is_object() ? d.eval : d.run.value("metrics", nlohmann::json()));
+  EvalOptions est_options = OptionsOf(d.eval.is_object() ? d.eval : d.manifest.metrics);
   if (d.has_groundtruth && !est.empty()) {
     est_alignment = AlignmentFromJson(d.eval);
     est_per_pose = PerPoseFromJson(d.eval);
@@ -297,7 +297,7 @@ RunData LoadRunData(const fs::path& run_dir, bool embed_mesh, size_t max_mesh_by
 
   std::optional<Alignment> odo_alignment;
   std::vector<PoseError> odo_per_pose;
-  const EvalOptions odo_options = OptionsOf(d.run.value("metrics_odometry", nlohmann::json()));
+  const EvalOptions odo_options = OptionsOf(d.manifest.metrics_odometry);
   if (d.has_groundtruth && !odo.empty()) {
     try {  // its own alignment, the one its metrics (run.json metrics_odometry) were computed with
       const TrajectoryMetrics m = EvaluateTrajectory(gt, odo, odo_options);

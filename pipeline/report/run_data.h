@@ -13,6 +13,7 @@
 
 #include "pipeline/core/camera.h"
 #include "pipeline/eval/trajectory_metrics.h"
+#include "pipeline/manifest/run_manifest.h"
 
 namespace recon::report {
 
@@ -42,7 +43,8 @@ struct RpePair {
 // Everything the sections draw on.
 struct RunData {
   std::filesystem::path run_dir;
-  nlohmann::json run;                             // run.json
+  RunManifest manifest;                           // run.json
+  nlohmann::json run;                             // the same as written (the sections show its open-ended parts)
   nlohmann::json eval, edges, loops, pose_graph;  // side files; null when absent or unreadable
   std::vector<std::string> notes;                 // what was missing or unreadable, for the page
 

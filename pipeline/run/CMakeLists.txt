@@ -1,6 +1,6 @@
 recon_add_module(recon_run_core
   SOURCES cached_item.cc context.cc progress.cc run_folder.cc
-  PUBLIC_DEPS recon_cache recon_core
+  PUBLIC_DEPS recon_cache recon_core recon_manifest
   PRIVATE_DEPS TBB::tbb nlohmann_json::nlohmann_json fmt::fmt)
 
 recon_add_module(recon_pipeline

@@ -15,6 +15,7 @@
 #include "pipeline/core/error.h"
 #include "pipeline/core/fs.h"
 #include "pipeline/core/text.h"
+#include "pipeline/manifest/run_manifest.h"
 #include "pipeline/run/context.h"
 #include "pipeline/run/pipeline_config.h"
 #include "pipeline/run/run_folder.h"
@@ -62,15 +63,13 @@ std::string ErrorLine(const fs::path& log_file) {
 
 // Frames and ATE from the run.json a successful child wrote; false when it is unreadable.
 bool ReadRunOutcome(const fs::path& run_dir, SessionResult* r) {
-  const auto text = TryReadFile(run_dir / "run.json");
-  if (!text) return false;
-  const nlohmann::json m = nlohmann::json::parse(*text, nullptr, false);
-  if (m.is_discarded() || !m.is_object()) return false;
-  if (m.contains("frames_used") && m["frames_used"].is_number_integer()) r->frames = m["frames_used"].get<int>();
-  if (m.contains("metrics") && m["metrics"].is_object() && m["metrics"].contains("ate_m") &&
-      m["metrics"]["ate_m"].is_object() && m["metrics"]["ate_m"].contains("rmse") &&
-      m["metrics"]["ate_m"]["rmse"].is_number())
-    r->ate_rmse_m = m["metrics"]["ate_m"]["rmse"].get<double>();
+  const std::optional<RunManifest> m = TryReadManifest(run_dir / kRunManifestName);
+  if (!m) return false;
+  if (m->frames_used) r->frames = static_cast<int>(*m->frames_used);
+  const nlohmann::json& metrics = m->metrics;
+  if (metrics.contains("ate_m") && metrics["ate_m"].is_object() && metrics["ate_m"].contains("rmse") &&
+      metrics["ate_m"]["rmse"].is_number())
+    r->ate_rmse_m = metrics["ate_m"]["rmse"].get<double>();
   return true;
 }
 

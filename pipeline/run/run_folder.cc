@@ -11,10 +11,9 @@
 
 #include <map>
 
-#include <nlohmann/json.hpp>
-
 #include "pipeline/core/error.h"
 #include "pipeline/core/fs.h"
+#include "pipeline/manifest/run_manifest.h"
 
 namespace recon {
 namespace {
@@ -84,11 +83,8 @@ std::string TempStem(const std::string& name, const char* suffix) {
 
 // run.json's "started" (ISO 8601, so that strings compare as times), or empty.
 std::string StartedOf(const fs::path& manifest) {
-  const auto text = TryReadFile(manifest);
-  if (!text) return "";
-  const nlohmann::json j = nlohmann::json::parse(*text, nullptr, false);
-  if (!j.is_object() || !j.contains("started") || !j["started"].is_string()) return "";
-  return j["started"].get<std::string>();
+  const std::optional<RunManifest> m = TryReadManifest(manifest);
+  return m ? m->started : "";
 }
 
 }  // namespace
@@ -99,17 +95,6 @@ void CheckRunName(const std::string& name) {
     throw UsageError(fmt::format(
         "--name {}: a run name must be a plain folder name, not hidden, not ending in {} or {}", name,
         kFailedRunSuffix, kPreviousRunSuffix));
-}
-
-fs::path FailedRunDir(const fs::path& run_dir) {
-  fs::path dir = run_dir;
-  if (dir.filename().empty()) dir = dir.parent_path();  // "runs/NAME/"
-  return dir.string() + kFailedRunSuffix;
-}
-
-bool IsFailedRunDir(const fs::path& dir) {
-  std::error_code ec;
-  return fs::is_regular_file(dir / kFailedManifestName, ec) && !fs::exists(dir / "run.json", ec);
 }
 
 std::optional<fs::path> LatestFailure(const fs::path& run_dir) {

@@ -17,24 +17,13 @@
 #include <string>
 #include <vector>
 
-namespace recon {
+#include "pipeline/manifest/run_layout.h"  // the suffixes and file names, FailedRunDir, IsFailedRunDir
 
-// The suffix of a failed attempt's folder (runs/NAME.failed).
-inline constexpr const char* kFailedRunSuffix = ".failed";
-// The suffix of the replaced run while a publish is under way (runs/NAME.prev).
-inline constexpr const char* kPreviousRunSuffix = ".prev";
-// The failed attempt's manifest inside runs/NAME.failed.
-inline constexpr const char* kFailedManifestName = "run.failed.json";
+namespace recon {
 
 // Throws UsageError unless `name` can name a run folder: a plain folder name, not hidden, not
 // ending in ".failed" or ".prev".
 void CheckRunName(const std::string& name);
-
-// runs/NAME.failed beside a run folder runs/NAME.
-std::filesystem::path FailedRunDir(const std::filesystem::path& run_dir);
-
-// True when `dir` is a failed attempt's folder (it holds run.failed.json and no run.json).
-bool IsFailedRunDir(const std::filesystem::path& dir);
 
 // The manifest of the latest attempt of the run in `run_dir` when that attempt failed after the
 // run was published: runs/NAME.failed/run.failed.json, or (folders written before run folders were

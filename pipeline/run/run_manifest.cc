@@ -3,22 +3,33 @@
 #include <fmt/format.h>
 
 #include <cmath>
+#include <stdexcept>
 
-#include "pipeline/core/error.h"
-#include "pipeline/core/fs.h"
+#include "pipeline/manifest/run_layout.h"
 
 namespace recon {
 
-nlohmann::json StageStatsToJson(const StageStats& s) {
-  nlohmann::json failures = nlohmann::json::array();
-  for (const auto& f : s.failures) failures.push_back({{"item", f.item}, {"label", f.label}, {"reason", f.reason}});
-  return {{"name", s.stage},       {"version", s.version},   {"items", s.items},
-          {"hits", s.hits},        {"computed", s.computed}, {"damaged", s.damaged},
-          {"forced", s.forced},    {"failed", s.failed},     {"seconds", s.seconds},
-          {"compute_seconds", s.compute_seconds},            {"digest", s.digest},
-          {"keys", s.keys},        {"labels", s.labels},     {"failures", failures},
-          {"summary", s.summary}};
+StageRecord StageRecordOf(const StageStats& s) {
+  StageRecord r;
+  r.name = s.stage;
+  r.version = s.version;
+  r.items = s.items;
+  r.hits = s.hits;
+  r.computed = s.computed;
+  r.damaged = s.damaged;
+  r.forced = s.forced;
+  r.failed = s.failed;
+  r.seconds = s.seconds;
+  r.compute_seconds = s.compute_seconds;
+  r.keys = s.keys;
+  r.labels = s.labels;
+  r.digest = s.digest;
+  for (const auto& f : s.failures) r.failures.push_back({f.item, f.label, f.reason});
+  r.summary = s.summary;
+  return r;
 }
+
+nlohmann::json StageStatsToJson(const StageStats& s) { return StageRecordToJson(StageRecordOf(s)); }
 
 nlohmann::json FrameTimingsToJson(const std::map<std::string, std::vector<double>>& seconds, size_t frames) {
   auto ms = [](double s) { return std::round(s * 1e6) / 1e3; };  // microsecond resolution
@@ -50,15 +61,27 @@ std::string FormatStageTable(const std::vector<StageStats>& stats, double total_
 }
 
 void WriteRunManifest(const std::filesystem::path& run_dir, const nlohmann::json& manifest) {
-  CreateDirectories(run_dir);
-  WriteFileAtomic(run_dir / "run.json", manifest.dump(1) + "\n");
-}
-
-nlohmann::json ReadRunManifest(const std::filesystem::path& run_dir) {
-  const std::filesystem::path file = run_dir / "run.json";
-  const nlohmann::json j = nlohmann::json::parse(ReadInputFile(file), nullptr, false);
-  if (j.is_discarded() || !j.is_object()) throw InputError(file.string() + ": not a valid run manifest (JSON)");
-  return j;
+  const RunManifest typed = RunManifestFromJson(manifest, (run_dir / kRunManifestName).string());
+  const nlohmann::json written = ToJson(typed);
+  if (written.dump() != manifest.dump()) {
+    // Name the first key that the typed manifest drops or writes differently.
+    std::string key = "?";
+    for (const auto& [k, v] : manifest.items())
+      if (!written.contains(k) || written[k].dump() != v.dump()) {
+        key = k;
+        break;
+      }
+    if (key == "?")
+      for (const auto& [k, v] : written.items())
+        if (!manifest.contains(k)) {
+          key = k;
+          break;
+        }
+    throw std::logic_error(fmt::format("run.json: \"{}\" would not be written as given: RunManifest "
+                                       "(pipeline/manifest/run_manifest.h) does not carry it that way",
+                                       key));
+  }
+  WriteRunManifest(run_dir, typed);
 }
 
 }  // namespace recon

@@ -1,5 +1,6 @@
-// The run manifest runs/<name>/run.json: effective config, per-stage keys, hits and misses,
-// timings, outputs and metrics.
+// The run layer's side of the run manifest (runs/<name>/run.json): the stage records and tables
+// made from the run's StageStats, and timings.json. The manifest itself (its fields, reading,
+// writing, versions) is pipeline/manifest/run_manifest.h.
 #pragma once
 
 #include <nlohmann/json.hpp>
@@ -10,10 +11,13 @@
 #include <vector>
 
 #include "pipeline/core/log.h"
+#include "pipeline/manifest/run_manifest.h"
 #include "pipeline/run/context.h"
 
 namespace recon {
 
+// A stage's record in the manifest, and the same as run.json writes it.
+StageRecord StageRecordOf(const StageStats& stats);
 nlohmann::json StageStatsToJson(const StageStats& stats);
 
 // The end-of-run table: items, hits, computed, damaged, failed and time per stage.
@@ -25,10 +29,10 @@ std::string FormatStageTable(const std::vector<StageStats>& stats, double total_
 // Session-wide work (vocabulary, optimisation, meshing, file encoding) is not per frame and not here.
 nlohmann::json FrameTimingsToJson(const std::map<std::string, std::vector<double>>& seconds, size_t frames);
 
-// Writes run.json atomically.
+// Writes run.json atomically from the manifest as JSON (the pipeline's writer builds it field by
+// field). It goes through the typed RunManifest, so the file is ToJson(RunManifestFromJson(m));
+// throws std::logic_error naming the key when `manifest` holds something RunManifest does not carry
+// (a field added here must be added there), InputError when a field has the wrong type.
 void WriteRunManifest(const std::filesystem::path& run_dir, const nlohmann::json& manifest);
-
-// Reads a run.json (for inspect/compare); throws InputError naming the file.
-nlohmann::json ReadRunManifest(const std::filesystem::path& run_dir);
 
 }  // namespace recon

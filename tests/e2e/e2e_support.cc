@@ -5,6 +5,8 @@
 #include <sstream>
 
 #include "pipeline/core/hash.h"
+#include "pipeline/manifest/run_layout.h"
+#include "pipeline/manifest/run_manifest.h"
 
 namespace recon::test {
 
@@ -35,7 +37,10 @@ CommandResult Recon(const std::vector<std::string>& args) {
 }
 
 nlohmann::json RunJson(const std::filesystem::path& work, const std::string& name) {
-  return nlohmann::json::parse(ReadFileOrDie(work / "runs" / name / "run.json"));
+  const ManifestFile file = ReadManifestFile(work / "runs" / name / kRunManifestName);
+  // Every run.json an end-to-end test reads is also one the typed manifest writes back unchanged.
+  EXPECT_EQ(ToJson(file.manifest).dump(1), file.json.dump(1)) << file.path << " does not survive RunManifest";
+  return file.json;
 }
 
 nlohmann::json StageOf(const nlohmann::json& run, const std::string& stage) {

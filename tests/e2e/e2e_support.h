@@ -22,7 +22,9 @@ std::map<std::string, std::string> TreeDigest(const std::filesystem::path& root)
 // Runs build/recon with `args`.
 CommandResult Recon(const std::vector<std::string>& args);
 
-// runs/<name>/run.json of a work directory.
+// runs/<name>/run.json of a work directory, read through the manifest module (pipeline/manifest):
+// it fails the test unless the typed manifest writes it back unchanged. Throws InputError as
+// ReadManifestFile.
 nlohmann::json RunJson(const std::filesystem::path& work, const std::string& name);
 
 // The stage record of a run manifest; fails the test when absent.

@@ -7,6 +7,7 @@
 
 #include "pipeline/core/trajectory_io.h"
 #include "pipeline/eval/trajectory_metrics.h"
+#include "pipeline/manifest/run_manifest.h"
 #include "stages/optimisation/optimiser.h"
 #include "stages/optimisation/pose_graph.h"
 #include "tests/e2e/e2e_support.h"
@@ -114,12 +115,14 @@ TempDir* SyntheticLoopTest::dir_ = nullptr;
 
 // One test, so that the 301-frame session is generated and run once (CTest starts a process per test).
 TEST_F(SyntheticLoopTest, OptimisedAteBelowTwoCentimetresAndInjectedFalseLoopsAreRejected) {
-  const auto run = nlohmann::json::parse(ReadFileOrDie(RunDir() / "run.json"));
-  const double optimised = run["metrics"]["ate_m"]["rmse"].get<double>();
+  const RunManifest run = ReadRunManifest(RunDir());
+  const double optimised = run.metrics.at("ate_m").at("rmse").get<double>();
+  const StageRecord* optimisation = run.Stage("optimisation");
+  ASSERT_NE(optimisation, nullptr);
+  const int loop_edges = optimisation->summary.at("loop_edges").get<int>();
   std::printf("synthetic loop: ATE odometry %.4f m -> optimised %.4f m, %d loop edges\n",
-              run["metrics_odometry"]["ate_m"]["rmse"].get<double>(), optimised,
-              StageOf(run, "optimisation")["summary"]["loop_edges"].get<int>());
-  EXPECT_GT(StageOf(run, "optimisation")["summary"]["loop_edges"].get<int>(), 0);
+              run.metrics_odometry.at("ate_m").at("rmse").get<double>(), optimised, loop_edges);
+  EXPECT_GT(loop_edges, 0);
   EXPECT_LE(optimised, 0.02);
   SCOPED_TRACE("false loops injected into the session's own graph");
   InjectedFalseLoopsAreRejected(RunDir(), dir_->path() / "loop");
