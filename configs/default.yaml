@@ -79,15 +79,15 @@ registration:
   second_neighbour: on_failure     # also register (i, i+2): on_failure | always | never
   fusion: auto                     # auto (vote when the session has a gyro) | vote (2d, 3d, IMU trust vote) | none (vision only)
   broken_sigma_translation: 0.5    # m, std of a bridged (broken) edge's translation
-  broken_sigma_rotation: 0.5       # rad, std of a bridged (broken) edge's rotation
+  broken_sigma_rotation_rad: 0.5   # rad, std of a bridged (broken) edge's rotation
   gravity_window: 1                # s of IMU data averaged for the initial gravity
   seed: 0                          # RANSAC seed: part of every pair's key, which seeds its samples
   refine: true                     # refine each RANSAC pose by reprojection error in both images
   refine_iterations: 10            # Gauss-Newton iterations of the refinement
   refine_huber_px: 2               # Huber threshold of the refinement, px
   refine_sigma_px: 2               # pixel noise behind the refined pose's information, px
-  agree_translation: 0.03          # m: 2d and 3d estimates closer than this (and agree_rotation) agree
-  agree_rotation: 2                # degrees, see agree_translation
+  agree_translation: 0.03          # m: 2d and 3d estimates closer than this (and agree_rotation_deg) agree
+  agree_rotation_deg: 2            # degrees, see agree_translation
   fuse: true                       # agreeing 2d and 3d estimates: fuse by information (else take 3d)
   calibrate_2d: true               # fused pairs: grow the 2d covariance by the session's 2d-3d disagreement factor (>= 1)
   variance_factor_3d: 0.2          # calibration factor of the 3d covariance in the re-fusion (measured on synthetic data)
@@ -172,20 +172,20 @@ vote:
 loop_closure:
   enabled: true                    # look for loop closures
   keyframe_translation: 0.1        # m moved since the last keyframe
-  keyframe_rotation: 10            # degrees turned since the last keyframe
+  keyframe_rotation_deg: 10        # degrees turned since the last keyframe
   keyframe_every: 0                # > 0: every k-th frame is a keyframe instead
   buffer_size: 12                  # keyframes sampled uniformly over the session so far
   bow_top_k: 3                     # bag-of-words candidates per keyframe
   min_time_gap: 5                  # s: nearer keyframes are neighbours, not loops
   spatial_radius: 1                # m: spatial candidates within this distance
-  spatial_angle: 45                # degrees: and within this viewing angle
+  spatial_angle_deg: 45            # degrees: and within this viewing angle
   max_candidates: 8                # candidates verified per keyframe, at most
   min_inliers: 40                  # 2D verification: RANSAC inliers needed
   min_fitness: 0.5                 # 3D verification: ICP fitness needed
   drift_translation: 0.1           # odometry drift allowed, fraction of the path
-  drift_rotation: 5                # odometry drift allowed, degrees per metre of path
+  drift_rotation_deg_per_m: 5      # odometry drift allowed, degrees per metre of path
   drift_floor_translation: 0.3     # m of drift allowed at least
-  drift_floor_rotation: 10         # degrees of drift allowed at least
+  drift_floor_rotation_deg: 10     # degrees of drift allowed at least
   vocabulary: session              # session (train on the keyframes) or a trained vocabulary file
 
 # loop_closure, appearance: vocabulary tree of binary words (k-majority, TF-IDF).

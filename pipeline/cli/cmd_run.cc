@@ -51,6 +51,7 @@ Action AddRunCommand(CLI::App* app, Logger* log) {
     std::vector<std::string> sets = args->sets;
     if (args->threads >= 0) sets.push_back("run.threads=" + std::to_string(args->threads));
     const ConfigLoader loader = LoadConfig(&config, args->config, sets);
+    for (const std::string& w : loader.warnings()) log->Warn("{}", w);
     if (args->print_config) {
       std::fputs(loader.EmitYaml().c_str(), stdout);
       return 0;

@@ -70,6 +70,7 @@ Action AddSynthCommand(CLI::App* app, Logger* log) {
     }
     for (const std::string& s : sets) loader.ApplySet(s);
     loader.CheckAll();
+    for (const std::string& w : loader.warnings()) log->Warn("{}", w);
     if (a->print_config) {
       std::fputs(loader.EmitYaml().c_str(), stdout);
       return 0;

@@ -7,5 +7,5 @@ recon_add_module(recon_compare
   SOURCES compare.cc compare_html.cc compare_text.cc export_comparator.cc fail_rules.cc geometry_compare.cc
           graph_comparators.cc ingredients.cc stage_comparators.cc
   PUBLIC_DEPS recon_core recon_cache recon_eval recon_manifest nlohmann_json::nlohmann_json
-  PRIVATE_DEPS recon_run_core TinyGLTF::TinyGLTF ${OCTOMAP_LIBRARIES} fmt::fmt)
+  PRIVATE_DEPS TinyGLTF::TinyGLTF ${OCTOMAP_LIBRARIES} fmt::fmt)
 target_include_directories(recon_compare SYSTEM PRIVATE ${OCTOMAP_INCLUDE_DIRS})

@@ -12,7 +12,7 @@
 #include "pipeline/compare/stage_comparators.h"
 #include "pipeline/core/error.h"
 #include "pipeline/core/fs.h"
-#include "pipeline/run/run_folder.h"
+#include "pipeline/manifest/run_layout.h"
 
 namespace recon {
 namespace {

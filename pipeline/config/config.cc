@@ -56,11 +56,12 @@ std::string Where(const std::string& source, const YAML::Node& node) {
 class YamlReader : public OptionVisitor {
  public:
   YamlReader(const YAML::Node& map, std::string section, std::string source,
-             std::map<std::string, std::string>* sources)
-      : map_(map), section_(std::move(section)), source_(std::move(source)), sources_(sources) {}
+             std::map<std::string, std::string>* sources, std::vector<std::string>* warnings)
+      : map_(map), section_(std::move(section)), source_(std::move(source)), sources_(sources),
+        warnings_(warnings) {}
 
-  void Field(const char* name, bool* v, const FieldSpec&) override {
-    const YAML::Node n = Take(name);
+  void Field(const char* name, bool* v, const FieldSpec& spec) override {
+    const YAML::Node n = Take(name, spec);
     if (!n) return;
     const std::string s = Scalar(name, n);
     if (s == "true" || s == "yes" || s == "on") *v = true;
@@ -68,7 +69,7 @@ class YamlReader : public OptionVisitor {
     else Fail(name, n, fmt::format("expected true or false, got '{}'", s));
   }
   void Field(const char* name, int* v, const FieldSpec& spec) override {
-    const YAML::Node n = Take(name);
+    const YAML::Node n = Take(name, spec);
     if (!n) return;
     const std::string s = Scalar(name, n);
     long long x;
@@ -77,20 +78,20 @@ class YamlReader : public OptionVisitor {
     *v = static_cast<int>(x);
   }
   void Field(const char* name, double* v, const FieldSpec& spec) override {
-    const YAML::Node n = Take(name);
+    const YAML::Node n = Take(name, spec);
     if (!n) return;
     *v = Number(name, n, Scalar(name, n));
     CheckRange(name, n, *v, spec);
   }
   void Field(const char* name, std::string* v, const FieldSpec& spec) override {
-    const YAML::Node n = Take(name);
+    const YAML::Node n = Take(name, spec);
     if (!n) return;
     const std::string s = n.IsNull() ? std::string() : Scalar(name, n);
     if (const std::string why = ChoiceViolation(s, spec); !why.empty()) Fail(name, n, why);
     *v = s;
   }
   void Field(const char* name, std::vector<double>* v, const FieldSpec& spec) override {
-    const YAML::Node n = Take(name);
+    const YAML::Node n = Take(name, spec);
     if (!n) return;
     if (!n.IsSequence()) Fail(name, n, "expected a list of numbers like [1, 2, 3]");
     std::vector<double> out;
@@ -113,8 +114,25 @@ class YamlReader : public OptionVisitor {
   }
 
  private:
-  YAML::Node Take(const char* name) {
+  // The field's node, under its name or (for one release after a rename) its former name.
+  YAML::Node Take(const char* name, const FieldSpec& spec) {
     const YAML::Node n = map_[name];
+    if (spec.former_name.empty()) return Record(name, n);
+    const YAML::Node old = map_[spec.former_name];
+    if (old && n)
+      throw ConfigError(fmt::format("{}: {}.{} and its former name {}.{} are both set; keep only {}",
+                                    Where(source_, old), section_, name, section_, spec.former_name, name));
+    if (old) {
+      seen_.insert(spec.former_name);
+      warnings_->push_back(fmt::format("{}: {}.{} is now called {}.{} (the old name is accepted until the next "
+                                       "release)",
+                                       Where(source_, old), section_, spec.former_name, section_, name));
+      (*sources_)[section_ + "." + name] = Where(source_, old);
+      return old;
+    }
+    return Record(name, n);
+  }
+  YAML::Node Record(const char* name, const YAML::Node& n) {
     if (!n) return n;
     seen_.insert(name);
     (*sources_)[section_ + "." + name] = Where(source_, n);
@@ -140,6 +158,7 @@ class YamlReader : public OptionVisitor {
   std::string section_;
   std::string source_;
   std::map<std::string, std::string>* sources_;
+  std::vector<std::string>* warnings_;
   std::set<std::string> seen_;
 };
 
@@ -169,7 +188,7 @@ class YamlEmitter : public OptionVisitor {
 
 class JsonEmitter : public OptionVisitor {
  public:
-  void Field(const char* name, bool* v, const FieldSpec&) override { out[name] = *v; }
+  void Field(const char* name, bool* v, const FieldSpec& spec) override { out[name] = *v; }
   void Field(const char* name, int* v, const FieldSpec&) override { out[name] = *v; }
   void Field(const char* name, double* v, const FieldSpec&) override { out[name] = *v; }
   void Field(const char* name, std::string* v, const FieldSpec&) override { out[name] = *v; }
@@ -224,7 +243,7 @@ void ConfigLoader::ApplyText(const std::string& text, const std::string& source)
     if (kv.second.IsNull()) continue;
     if (!kv.second.IsMap())
       throw ConfigError(fmt::format("{}: section '{}' must be a map of key: value", Where(source, kv.second), name));
-    YamlReader reader(kv.second, name, source, &sources_);
+    YamlReader reader(kv.second, name, source, &sources_, &warnings_);
     section->describe(reader);
     reader.RejectUnknown(FieldNames(section->describe));
   }

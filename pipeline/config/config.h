@@ -50,12 +50,15 @@ class ConfigLoader {
   // Where each "section.key" was last set ("file:line" or "--set"); defaults are absent.
   const std::map<std::string, std::string>& sources() const { return sources_; }
   const std::vector<ConfigSection>& sections() const { return sections_; }
+  // What the user should change although it was accepted ("file:line: a.b is now called a.c ..."), in order.
+  const std::vector<std::string>& warnings() const { return warnings_; }
 
  private:
   const ConfigSection* Find(const std::string& name) const;
 
   std::vector<ConfigSection> sections_;
   std::map<std::string, std::string> sources_;
+  std::vector<std::string> warnings_;
 };
 
 }  // namespace recon

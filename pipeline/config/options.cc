@@ -25,7 +25,7 @@ class CanonicalWriter : public OptionVisitor {
 
  private:
   void Add(const char* name, const FieldSpec& s, const std::string& value) {
-    if (s.in_key) out += fmt::format("{}={};", name, value);
+    if (s.in_key) out += fmt::format("{}={};", s.former_name.empty() ? name : s.former_name.c_str(), value);
   }
 };
 
@@ -60,14 +60,16 @@ class SpecChecker : public OptionVisitor {
 }  // namespace
 
 std::string RangeViolation(double x, const FieldSpec& spec) {
-  if (x >= spec.min && x <= spec.max) return "";
+  const bool above = spec.open_min ? x > spec.min : x >= spec.min;
+  const bool below = spec.open_max ? x < spec.max : x <= spec.max;
+  if (above && below) return "";
   std::string range;
   if (std::isinf(spec.max))
-    range = fmt::format(">= {}", spec.min);
+    range = fmt::format("{} {}", spec.open_min ? ">" : ">=", spec.min);
   else if (std::isinf(spec.min))
-    range = fmt::format("<= {}", spec.max);
+    range = fmt::format("{} {}", spec.open_max ? "<" : "<=", spec.max);
   else
-    range = fmt::format("in [{}, {}]", spec.min, spec.max);
+    range = fmt::format("in {}{}, {}{}", spec.open_min ? "(" : "[", spec.min, spec.max, spec.open_max ? ")" : "]");
   return fmt::format("value {} is out of range: expected {}", x, range);
 }
 

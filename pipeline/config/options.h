@@ -15,12 +15,29 @@ namespace recon {
 struct FieldSpec {
   double min = -std::numeric_limits<double>::infinity();  // inclusive bounds for numbers
   double max = std::numeric_limits<double>::infinity();
+  bool open_min = false;             // true: min itself is not allowed (x > min)
+  bool open_max = false;             // true: max itself is not allowed (x < max)
   std::vector<std::string> choices;  // allowed values for strings (empty: any)
   bool in_key = true;                // false: does not change results (threads, verbosity)
   std::string doc;                   // one line with the unit
+  // The field's name before it was renamed (e.g. to put its unit in the name). Configs may still use
+  // it for one release, with a warning; cache keys keep it for good, so a rename recomputes nothing.
+  std::string former_name;
 
   FieldSpec& Doc(std::string d) {
     doc = std::move(d);
+    return *this;
+  }
+  FieldSpec& OpenMin() {
+    open_min = true;
+    return *this;
+  }
+  FieldSpec& OpenMax() {
+    open_max = true;
+    return *this;
+  }
+  FieldSpec& RenamedFrom(std::string old) {
+    former_name = std::move(old);
     return *this;
   }
 };
@@ -65,7 +82,7 @@ class OptionError : public std::runtime_error {
 };
 
 // Canonical text of an options struct for cache keys: "name=value;" for every in-key field, in
-// declaration order; doubles with 17 significant digits. `Opts` has Describe(OptionVisitor&).
+// declaration order (a renamed field under its former name); doubles with 17 significant digits. `Opts` has Describe(OptionVisitor&).
 std::string CanonicalOptions(const std::function<void(OptionVisitor&)>& describe);
 
 template <class Opts>

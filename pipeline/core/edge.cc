@@ -1,6 +1,7 @@
 #include "pipeline/core/edge.h"
 
 #include <stdexcept>
+#include <utility>
 
 namespace recon {
 
@@ -171,15 +172,17 @@ Edge EdgeFromJson(const nlohmann::json& j) {
     e.t_i = j.value("t_i", 0.0);
     e.t_j = j.value("t_j", 0.0);
     e.type = j.at("type").get<std::string>();
-    e.method = j.at("method").get<std::string>();
-    e.ok = j.at("ok").get<bool>();
-    e.reason = j.at("reason").get<std::string>();
-    e.T_i_j = IsometryFromJson(j.at("T_i_j"));
-    e.information = InformationFromJson(j.at("information"));
-    e.inliers = j.at("inliers").get<int>();
-    e.rmse = j.at("rmse").get<double>();
-    e.diagnostics = j.value("diagnostics", nlohmann::json::object());
-    e.quality = QualityIn(e.method, e.ok, e.diagnostics);
+    // The estimate's own fields are those of a PairEstimate.
+    PairEstimate own = PairEstimateFromJson(j);
+    e.method = std::move(own.method);
+    e.ok = own.ok;
+    e.reason = std::move(own.reason);
+    e.T_i_j = own.T_i_j;
+    e.information = own.information;
+    e.inliers = own.inliers;
+    e.rmse = own.rmse;
+    e.diagnostics = std::move(own.diagnostics);
+    e.quality = own.quality;
     nlohmann::json& d = e.diagnostics;
     if (d.is_object()) {
       if (d.contains("path")) {

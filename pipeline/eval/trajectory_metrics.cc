@@ -20,8 +20,6 @@ void EvalOptions::Describe(OptionVisitor& v) {
 
 void EvalOptions::Check() const {
   CheckSpecs(*this);
-  if (!(max_dt >= 0 && std::isfinite(max_dt))) throw OptionError("max_dt", "must be a finite number >= 0 (s)");
-  if (!(rpe_delta > 0 && std::isfinite(rpe_delta))) throw OptionError("rpe_delta", "must be a finite number > 0 (s)");
 }
 
 Similarity UmeyamaAlignment(const Eigen::Matrix3Xd& src, const Eigen::Matrix3Xd& dst, bool with_scale) {

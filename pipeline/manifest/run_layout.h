@@ -6,6 +6,7 @@
 #pragma once
 
 #include <filesystem>
+#include <optional>
 
 namespace recon {
 
@@ -23,5 +24,10 @@ std::filesystem::path FailedRunDir(const std::filesystem::path& run_dir);
 
 // True when `dir` is a failed attempt's folder (it holds run.failed.json and no run.json).
 bool IsFailedRunDir(const std::filesystem::path& dir);
+
+// The manifest of the latest attempt of the run in `run_dir` when that attempt failed after the
+// run was published: runs/NAME.failed/run.failed.json, or (folders written before run folders were
+// published atomically) a run.failed.json inside runs/NAME started later than its run.json.
+std::optional<std::filesystem::path> LatestFailure(const std::filesystem::path& run_dir);
 
 }  // namespace recon

@@ -11,7 +11,7 @@
 #include "pipeline/core/error.h"
 #include "pipeline/core/fs.h"
 #include "pipeline/core/trajectory_io.h"
-#include "pipeline/eval/association.h"
+#include "pipeline/core/association.h"
 #include "pipeline/manifest/run_layout.h"
 
 namespace recon::report {

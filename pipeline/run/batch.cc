@@ -16,7 +16,7 @@
 #include "pipeline/core/fs.h"
 #include "pipeline/core/text.h"
 #include "pipeline/manifest/run_manifest.h"
-#include "pipeline/run/context.h"
+#include "pipeline/stage/context.h"
 #include "pipeline/run/pipeline_config.h"
 #include "pipeline/run/run_folder.h"
 
@@ -107,7 +107,8 @@ int BatchExitCode(const std::vector<SessionResult>& results) {
 BatchSummary RunBatch(const BatchOptions& options, Logger* log) {
   options.Check();
   PipelineConfig config;  // validated here so that a bad --config/--set fails once, before any run
-  LoadConfig(&config, options.config, options.sets);
+  const ConfigLoader loader = LoadConfig(&config, options.config, options.sets);
+  for (const std::string& w : loader.warnings()) log->Warn("{}", w);
   BatchSummary summary;
   summary.root = fs::absolute(options.root).lexically_normal();
   summary.work = fs::absolute(options.work).lexically_normal();

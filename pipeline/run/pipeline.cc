@@ -9,7 +9,7 @@
 #include "pipeline/core/error.h"
 #include "pipeline/core/fs.h"
 #include "pipeline/core/version.h"
-#include "pipeline/run/context.h"
+#include "pipeline/stage/context.h"
 #include "pipeline/run/run_folder.h"
 #include "pipeline/run/run_manifest.h"
 #include "pipeline/run/stage_table.h"
@@ -155,7 +155,7 @@ RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const Co
       WriteRunManifest(out, m);
       folder.Publish();
     } else {
-      WriteFileAtomic(out / kFailedManifestName, m.dump(1) + "\n");
+      WriteFailedRunManifest(out, m);
       folder.PublishFailure();
     }
     return FormatStageTable(stats, seconds);

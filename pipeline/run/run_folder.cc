@@ -81,12 +81,6 @@ std::string TempStem(const std::string& name, const char* suffix) {
   return stem;
 }
 
-// run.json's "started" (ISO 8601, so that strings compare as times), or empty.
-std::string StartedOf(const fs::path& manifest) {
-  const std::optional<RunManifest> m = TryReadManifest(manifest);
-  return m ? m->started : "";
-}
-
 }  // namespace
 
 void CheckRunName(const std::string& name) {
@@ -95,15 +89,6 @@ void CheckRunName(const std::string& name) {
     throw UsageError(fmt::format(
         "--name {}: a run name must be a plain folder name, not hidden, not ending in {} or {}", name,
         kFailedRunSuffix, kPreviousRunSuffix));
-}
-
-std::optional<fs::path> LatestFailure(const fs::path& run_dir) {
-  std::error_code ec;
-  const fs::path beside = FailedRunDir(run_dir) / kFailedManifestName;
-  if (fs::is_regular_file(beside, ec)) return beside;
-  const fs::path inside = run_dir / kFailedManifestName;
-  if (fs::is_regular_file(inside, ec) && StartedOf(inside) > StartedOf(run_dir / "run.json")) return inside;
-  return std::nullopt;
 }
 
 std::vector<RunListing> ListRuns(const fs::path& runs_dir) {

@@ -25,11 +25,6 @@ namespace recon {
 // ending in ".failed" or ".prev".
 void CheckRunName(const std::string& name);
 
-// The manifest of the latest attempt of the run in `run_dir` when that attempt failed after the
-// run was published: runs/NAME.failed/run.failed.json, or (folders written before run folders were
-// published atomically) a run.failed.json inside runs/NAME started later than its run.json.
-std::optional<std::filesystem::path> LatestFailure(const std::filesystem::path& run_dir);
-
 // One run name's folders under WORK/runs.
 struct RunListing {
   std::string name;

@@ -60,8 +60,11 @@ std::string FormatStageTable(const std::vector<StageStats>& stats, double total_
   return out;
 }
 
-void WriteRunManifest(const std::filesystem::path& run_dir, const nlohmann::json& manifest) {
-  const RunManifest typed = RunManifestFromJson(manifest, (run_dir / kRunManifestName).string());
+namespace {
+
+// The manifest the runner built as JSON, as the typed RunManifest, checked to write back the same.
+RunManifest Typed(const std::filesystem::path& file, const nlohmann::json& manifest) {
+  const RunManifest typed = RunManifestFromJson(manifest, file.string());
   const nlohmann::json written = ToJson(typed);
   if (written.dump() != manifest.dump()) {
     // Name the first key that the typed manifest drops or writes differently.
@@ -81,7 +84,17 @@ void WriteRunManifest(const std::filesystem::path& run_dir, const nlohmann::json
                                        "(pipeline/manifest/run_manifest.h) does not carry it that way",
                                        key));
   }
-  WriteRunManifest(run_dir, typed);
+  return typed;
+}
+
+}  // namespace
+
+void WriteRunManifest(const std::filesystem::path& run_dir, const nlohmann::json& manifest) {
+  WriteRunManifest(run_dir, Typed(run_dir / kRunManifestName, manifest));
+}
+
+void WriteFailedRunManifest(const std::filesystem::path& dir, const nlohmann::json& manifest) {
+  WriteFailedRunManifest(dir, Typed(dir / kFailedManifestName, manifest));
 }
 
 }  // namespace recon

@@ -12,7 +12,7 @@
 
 #include "pipeline/core/log.h"
 #include "pipeline/manifest/run_manifest.h"
-#include "pipeline/run/context.h"
+#include "pipeline/stage/context.h"
 
 namespace recon {
 
@@ -34,5 +34,7 @@ nlohmann::json FrameTimingsToJson(const std::map<std::string, std::vector<double
 // throws std::logic_error naming the key when `manifest` holds something RunManifest does not carry
 // (a field added here must be added there), InputError when a field has the wrong type.
 void WriteRunManifest(const std::filesystem::path& run_dir, const nlohmann::json& manifest);
+// The same for a failed attempt's run.failed.json in `dir`.
+void WriteFailedRunManifest(const std::filesystem::path& dir, const nlohmann::json& manifest);
 
 }  // namespace recon

@@ -14,9 +14,9 @@
 #include <string>
 #include <vector>
 
-#include "pipeline/run/context.h"
+#include "pipeline/stage/context.h"
 #include "pipeline/run/pipeline_config.h"
-#include "pipeline/run/stage_decl.h"
+#include "pipeline/stage/stage_decl.h"
 #include "stages/decode/decode_stage.h"
 #include "stages/depth_filter/depth_filter_stage.h"
 #include "stages/export/export_stage.h"

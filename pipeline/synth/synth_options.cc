@@ -48,7 +48,8 @@ void SynthOptions::Describe(OptionVisitor& v) {
   v.Field("camera_height", &camera_height, Range(0.9, 1.8).Doc("mean camera height, m"));
   v.Field("lap_duration", &lap_duration, AtLeast(0).Doc("s per lap; 0 = the whole session (closed loop)"));
   v.Field("shake", &shake, Range(0, 0.05).Doc("hand-shake amplitude of the position, m"));
-  v.Field("shake_angle", &shake_angle, Range(0, 3).Doc("hand-shake amplitude of the orientation, degrees"));
+  v.Field("shake_angle_deg", &shake_angle_deg,
+          Range(0, 3).Doc("hand-shake amplitude of the orientation, degrees").RenamedFrom("shake_angle"));
   v.Field("png_level", &png_level, NotInKey(Range(0, 9)).Doc("PNG compression level"));
 }
 

@@ -37,7 +37,7 @@ struct SynthOptions {
   double camera_height = 1.4;    // mean camera height above the floor, m
   double lap_duration = 0;       // s per lap of the loop; 0 = the whole session (it ends where it starts)
   double shake = 0.004;          // hand-shake amplitude of the position, m
-  double shake_angle = 0.3;      // hand-shake amplitude of the orientation, degrees
+  double shake_angle_deg = 0.3;      // hand-shake amplitude of the orientation, degrees
   int png_level = 1;             // PNG compression level 0..9 (does not change the decoded images)
 
   void Describe(OptionVisitor& v);

@@ -68,7 +68,7 @@ Trajectory::Trajectory(const SynthOptions& o)
   roll_.Add(0.04, 2, p, phase());
 
   // Hand shake: a few incommensurate-looking frequencies between 1 and 4 Hz.
-  const double angle = o.shake_angle * kTwoPi / 360.0;
+  const double angle = o.shake_angle_deg * kTwoPi / 360.0;
   for (Waveform* w : {&yaw_, &pitch_, &roll_}) {
     w->Add(angle, cycles(1.7), p, phase());
     w->Add(0.6 * angle, cycles(2.9), p, phase());

@@ -1,5 +1,5 @@
 recon_add_module(stage_decode
   SOURCES decode_options.cc decode_stage.cc frame_decoder.cc imu_reader.cc sensor_presets.cc session_reader.cc
           session_yaml.cc
-  PUBLIC_DEPS recon_run_core recon_config opencv_core
+  PUBLIC_DEPS recon_stage recon_config opencv_core
   PRIVATE_DEPS opencv_imgproc opencv_calib3d yaml-cpp nlohmann_json::nlohmann_json)

@@ -5,7 +5,7 @@
 #include <memory>
 #include <vector>
 
-#include "pipeline/run/item_stage.h"
+#include "pipeline/stage/item_stage.h"
 #include "stages/decode/frame_decoder.h"
 #include "stages/decode/session.h"
 

@@ -7,5 +7,5 @@ recon_add_module(stage_depth_filter_core
 
 recon_add_module(stage_depth_filter
   SOURCES depth_filter_stage.cc
-  PUBLIC_DEPS stage_depth_filter_core recon_run_core stage_decode opencv_core
+  PUBLIC_DEPS stage_depth_filter_core recon_stage stage_decode opencv_core
   PRIVATE_DEPS recon_core fmt::fmt)

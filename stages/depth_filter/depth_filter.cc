@@ -46,10 +46,9 @@ void DepthFilterOptions::Describe(OptionVisitor& v) {
 
 void DepthFilterOptions::Check() const {
   CheckSpecs(*this);
-  if (kernel < 3 || kernel > 15 || kernel % 2 == 0) throw OptionError("kernel", "must be odd and in 3..15 (px)");
+  if (kernel % 2 == 0) throw OptionError("kernel", "must be odd (px)");
   if (surface_support < 0 || surface_support >= kernel * kernel)
     throw OptionError("surface_support", "must be in 0..kernel*kernel-1");
-  if (!(min_depth >= 0)) throw OptionError("min_depth", "must be >= 0 (m)");
   if (!(min_depth < max_depth)) throw OptionError("max_depth", "must be greater than min_depth (m)");
 }
 

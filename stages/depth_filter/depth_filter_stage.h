@@ -4,7 +4,7 @@
 #include <map>
 #include <memory>
 
-#include "pipeline/run/item_stage.h"
+#include "pipeline/stage/item_stage.h"
 #include "stages/decode/decode_stage.h"
 #include "stages/depth_filter/depth_filter.h"
 

@@ -19,5 +19,5 @@ recon_add_module(stage_export_writers
 # The export stage: each artefact cached on its own.
 recon_add_module(stage_export
   SOURCES export_stage.cc
-  PUBLIC_DEPS stage_export_mesh stage_export_writers stage_decode stage_depth_filter stage_features recon_run_core
+  PUBLIC_DEPS stage_export_mesh stage_export_writers stage_decode stage_depth_filter stage_features recon_stage
   PRIVATE_DEPS fmt::fmt)

@@ -11,8 +11,8 @@
 #include <memory>
 
 #include "pipeline/core/fs.h"
-#include "pipeline/run/progress.h"
-#include "pipeline/run/cached_item.h"
+#include "pipeline/stage/progress.h"
+#include "pipeline/stage/cached_item.h"
 #include "stages/export/ply_writer.h"
 #include "stages/features/features_stage.h"
 

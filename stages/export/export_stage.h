@@ -13,7 +13,7 @@
 #include "pipeline/config/options.h"
 #include "pipeline/core/cell_table.h"
 #include "pipeline/core/camera.h"
-#include "pipeline/run/context.h"
+#include "pipeline/stage/context.h"
 #include "stages/decode/decode_stage.h"
 #include "stages/depth_filter/depth_filter_stage.h"
 #include "stages/export/gltf_writer.h"

@@ -21,7 +21,6 @@ void MeshOptions::Describe(OptionVisitor& v) {
 
 void MeshOptions::Check() const {
   CheckSpecs(*this);
-  if (min_component_triangles < 0) throw OptionError("min_component_triangles", "must be >= 0");
 }
 
 namespace mc {

@@ -22,8 +22,7 @@ void OccupancyGridOptions::Describe(OptionVisitor& v) {
 void OccupancyGridOptions::Check() const {
   CheckSpecs(*this);
   MapFromWorld(up_axis);
-  if (!std::isfinite(z_min)) throw OptionError("z_min", "must be finite (m)");
-  if (!(std::isfinite(z_max) && z_max > z_min)) throw OptionError("z_max", "must be finite and above z_min (m)");
+  if (!(z_max > z_min)) throw OptionError("z_max", "must be above z_min (m)");
 }
 
 Eigen::Matrix3d MapFromWorld(std::string_view up_axis) {

@@ -18,27 +18,22 @@ void OctoMapOptions::Describe(OptionVisitor& v) {
   v.Field("resolution", &resolution, Range(0.001, 10).Doc("voxel edge at the finest level, m"));
   v.Field("max_range", &max_range, Range(0.01, 1000).Doc("longer measurements only clear free space to here, m"));
   v.Field("pixel_stride", &pixel_stride, Range(1, 64).Doc("cast the rays of every n-th pixel in u and v"));
-  v.Field("prob_hit", &prob_hit, Range(0.5, 1).Doc("P(occupied) of a voxel holding an endpoint (> 0.5)"));
-  v.Field("prob_miss", &prob_miss, Range(0, 0.5).Doc("P(occupied) of a voxel a ray passes through (< 0.5)"));
+  v.Field("prob_hit", &prob_hit, Range(0.5, 1).OpenMin().OpenMax().Doc("P(occupied) of a voxel holding an endpoint (> 0.5)"));
+  v.Field("prob_miss", &prob_miss, Range(0, 0.5).OpenMin().OpenMax().Doc("P(occupied) of a voxel a ray passes through (< 0.5)"));
   v.Field("clamp_min", &clamp_min, Range(0, 1).Doc("lower clamping bound of the occupancy probability"));
   v.Field("clamp_max", &clamp_max, Range(0, 1).Doc("upper clamping bound of the occupancy probability"));
   v.Field("occupancy_threshold", &occupancy_threshold,
-          Range(0, 1).Doc("P(occupied) above which a voxel is occupied"));
+          Range(0, 1).OpenMin().OpenMax().Doc("P(occupied) above which a voxel is occupied"));
   v.Field("discretize", &discretize, Any().Doc("one ray per endpoint voxel instead of per pixel (faster)"));
   v.Field("colour", &colour, Any().Doc("also build the coloured tree written as .ot"));
 }
 
 void OctoMapOptions::Check() const {
   CheckSpecs(*this);
-  if (!(max_range > 0 && max_range <= 1000)) throw OptionError("max_range", "must be in (0, 1000] (m)");
-  if (!(prob_hit > 0.5 && prob_hit < 1)) throw OptionError("prob_hit", "must be in (0.5, 1)");
-  if (!(prob_miss > 0 && prob_miss < 0.5)) throw OptionError("prob_miss", "must be in (0, 0.5)");
   if (!(clamp_min > 0 && clamp_min < occupancy_threshold))
     throw OptionError("clamp_min", "must be in (0, occupancy_threshold)");
   if (!(clamp_max > occupancy_threshold && clamp_max < 1))
     throw OptionError("clamp_max", "must be in (occupancy_threshold, 1)");
-  if (!(occupancy_threshold > 0 && occupancy_threshold < 1))
-    throw OptionError("occupancy_threshold", "must be in (0, 1)");
 }
 
 namespace {

@@ -31,9 +31,7 @@ void TsdfOptions::Describe(OptionVisitor& v) {
 
 void TsdfOptions::Check() const {
   CheckSpecs(*this);
-  if (!(min_depth >= 0)) throw OptionError("min_depth", "must be >= 0 (m)");
-  if (!(max_depth > min_depth && max_depth <= 100))
-    throw OptionError("max_depth", "must be greater than min_depth and at most 100 (m)");
+  if (!(max_depth > min_depth)) throw OptionError("max_depth", "must be greater than min_depth (m)");
 }
 
 namespace {

@@ -25,5 +25,5 @@ target_compile_options(stage_cloud_core PRIVATE -fno-math-errno -fno-trapping-ma
 
 recon_add_module(stage_features
   SOURCES cloud_stage.cc features_stage.cc
-  PUBLIC_DEPS stage_features_core stage_cloud_core recon_run_core stage_decode stage_depth_filter
+  PUBLIC_DEPS stage_features_core stage_cloud_core recon_stage stage_decode stage_depth_filter
   PRIVATE_DEPS fmt::fmt)

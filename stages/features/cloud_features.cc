@@ -34,9 +34,7 @@ void CloudOptions::Describe(OptionVisitor& v) {
 
 void CloudOptions::Check() const {
   CheckSpecs(*this);
-  if (!(min_depth >= 0)) throw OptionError("min_depth", "must be >= 0 (m)");
-  if (!(max_depth > min_depth && max_depth <= 1000))
-    throw OptionError("max_depth", "must be greater than min_depth and at most 1000 (m)");
+  if (!(max_depth > min_depth)) throw OptionError("max_depth", "must be greater than min_depth (m)");
 }
 
 namespace cloud {

@@ -6,7 +6,7 @@
 #include <memory>
 #include <vector>
 
-#include "pipeline/run/item_stage.h"
+#include "pipeline/stage/item_stage.h"
 #include "stages/decode/decode_stage.h"
 #include "stages/depth_filter/depth_filter_stage.h"
 #include "stages/features/orb_features.h"

@@ -19,7 +19,7 @@ namespace recon {
 void OrbOptions::Describe(OptionVisitor& v) {
   v.Field("max_features", &max_features, Range(1, 100000).Doc("keypoints per frame"));
   v.Field("levels", &levels, Range(1, 16).Doc("pyramid levels"));
-  v.Field("scale_factor", &scale_factor, Range(1, 2).Doc("scale between pyramid levels, > 1"));
+  v.Field("scale_factor", &scale_factor, Range(1, 2).OpenMin().Doc("scale between pyramid levels, > 1"));
   v.Field("fast_threshold", &fast_threshold, Range(1, 254).Doc("FAST threshold, intensity units (0..255)"));
   v.Field("edge_threshold", &edge_threshold, Range(15, 128).Doc("border without keypoints, px (>= patch radius 15)"));
   v.Field("grid_cols", &grid_cols, Range(1, 64).Doc("bucketing grid columns (cells)"));
@@ -30,8 +30,6 @@ void OrbOptions::Describe(OptionVisitor& v) {
 
 void OrbOptions::Check() const {
   CheckSpecs(*this);
-  if (!(scale_factor > 1 && scale_factor <= 2)) throw OptionError("scale_factor", "must be in (1, 2]");
-  if (!(min_depth >= 0)) throw OptionError("min_depth", "must be >= 0 (m)");
   if (!(max_depth > min_depth)) throw OptionError("max_depth", "must be greater than min_depth (m)");
 }
 

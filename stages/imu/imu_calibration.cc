@@ -27,12 +27,6 @@ void ImuCalibrationOptions::Describe(OptionVisitor& v) {
 
 void ImuCalibrationOptions::Check() const {
   CheckSpecs(*this);
-  if (!(window >= 0.1)) throw OptionError("window", "must be >= 0.1 (s)");
-  if (!(max_span > 0)) throw OptionError("max_span", "must be > 0 (s)");
-  if (!(vo_rotation_sigma_deg > 0)) throw OptionError("vo_rotation_sigma_deg", "must be > 0 (deg)");
-  if (!(vo_position_sigma > 0)) throw OptionError("vo_position_sigma", "must be > 0 (m)");
-  if (!(max_rotation_residual_deg > 0)) throw OptionError("max_rotation_residual_deg", "must be > 0 (deg)");
-  if (!(gravity_magnitude >= 0)) throw OptionError("gravity_magnitude", "must be >= 0 (m/s^2)");
 }
 
 namespace {

@@ -17,7 +17,6 @@ void ImuFilterOptions::Describe(OptionVisitor& v) {
 
 void ImuFilterOptions::Check() const {
   CheckSpecs(*this);
-  if (!(std::abs(time_offset) <= 10)) throw OptionError("time_offset", "must be within [-10, 10] (s)");
 }
 
 namespace {

@@ -24,8 +24,6 @@ void VoteOptions::Describe(OptionVisitor& v) {
 
 void VoteOptions::Check() const {
   CheckSpecs(*this);
-  if (!(agree_translation > 0)) throw OptionError("agree_translation", "must be > 0 (m)");
-  if (!(agree_rotation_deg > 0)) throw OptionError("agree_rotation_deg", "must be > 0 (deg)");
 }
 
 namespace {

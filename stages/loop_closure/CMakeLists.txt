@@ -6,5 +6,5 @@ recon_add_module(stage_loop_closure_core
 
 recon_add_module(stage_loop_closure
   SOURCES loop_closure_stage.cc
-  PUBLIC_DEPS stage_loop_closure_core stage_registration recon_run_core
+  PUBLIC_DEPS stage_loop_closure_core stage_registration recon_stage
   PRIVATE_DEPS fmt::fmt)

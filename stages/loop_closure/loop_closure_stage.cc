@@ -10,8 +10,8 @@
 #include "pipeline/core/error.h"
 #include "pipeline/core/fs.h"
 #include "pipeline/core/rigid.h"
-#include "pipeline/run/cached_item.h"
-#include "pipeline/run/item_stage.h"
+#include "pipeline/stage/cached_item.h"
+#include "pipeline/stage/item_stage.h"
 #include "stages/loop_closure/bow_database.h"
 
 namespace recon {
@@ -19,20 +19,24 @@ namespace recon {
 void LoopClosureOptions::Describe(OptionVisitor& v) {
   v.Field("enabled", &enabled, Any().Doc("look for loop closures"));
   v.Field("keyframe_translation", &keyframe_translation, Range(0, 100).Doc("m moved since the last keyframe"));
-  v.Field("keyframe_rotation", &keyframe_rotation, Range(0, 180).Doc("degrees turned since the last keyframe"));
+  v.Field("keyframe_rotation_deg", &keyframe_rotation_deg,
+          Range(0, 180).Doc("degrees turned since the last keyframe").RenamedFrom("keyframe_rotation"));
   v.Field("keyframe_every", &keyframe_every, Range(0, 1e6).Doc("> 0: every k-th frame is a keyframe instead"));
   v.Field("buffer_size", &buffer_size, Range(0, 1000).Doc("keyframes sampled uniformly over the session so far"));
   v.Field("bow_top_k", &bow_top_k, Range(0, 100).Doc("bag-of-words candidates per keyframe"));
   v.Field("min_time_gap", &min_time_gap, Range(0, 1e6).Doc("s: nearer keyframes are neighbours, not loops"));
   v.Field("spatial_radius", &spatial_radius, Range(0, 100).Doc("m: spatial candidates within this distance"));
-  v.Field("spatial_angle", &spatial_angle, Range(0, 180).Doc("degrees: and within this viewing angle"));
+  v.Field("spatial_angle_deg", &spatial_angle_deg,
+          Range(0, 180).Doc("degrees: and within this viewing angle").RenamedFrom("spatial_angle"));
   v.Field("max_candidates", &max_candidates, Range(1, 1000).Doc("candidates verified per keyframe, at most"));
   v.Field("min_inliers", &min_inliers, Range(3, 1e6).Doc("2D verification: RANSAC inliers needed"));
   v.Field("min_fitness", &min_fitness, Range(0, 1).Doc("3D verification: ICP fitness needed"));
   v.Field("drift_translation", &drift_translation, Range(0, 10).Doc("odometry drift allowed, fraction of the path"));
-  v.Field("drift_rotation", &drift_rotation, Range(0, 360).Doc("odometry drift allowed, degrees per metre of path"));
+  v.Field("drift_rotation_deg_per_m", &drift_rotation_deg_per_m,
+          Range(0, 360).Doc("odometry drift allowed, degrees per metre of path").RenamedFrom("drift_rotation"));
   v.Field("drift_floor_translation", &drift_floor_translation, Range(0, 100).Doc("m of drift allowed at least"));
-  v.Field("drift_floor_rotation", &drift_floor_rotation, Range(0, 180).Doc("degrees of drift allowed at least"));
+  v.Field("drift_floor_rotation_deg", &drift_floor_rotation_deg,
+          Range(0, 180).Doc("degrees of drift allowed at least").RenamedFrom("drift_floor_rotation"));
   v.Field("vocabulary", &vocabulary, Any().Doc("session (train on the keyframes) or a trained vocabulary file"));
 }
 
@@ -63,7 +67,7 @@ Keyframes SelectKeyframes(const Odometry& odometry, const LoopClosureOptions& op
     } else if (!take) {
       const Eigen::Isometry3d rel = poses[out.position.back()].world_from_cam.inverse() * poses[k].world_from_cam;
       take = rel.translation().norm() >= options.keyframe_translation ||
-             RotationDeg(rel.linear()) >= options.keyframe_rotation;
+             RotationDeg(rel.linear()) >= options.keyframe_rotation_deg;
     }
     if (!take) continue;
     out.frames.push_back(odometry.frames[k]);
@@ -130,7 +134,7 @@ std::vector<LoopClosureStage::Candidate> LoopClosureStage::ListCandidates(const 
   BowDatabase db(&vocabulary);
   std::vector<Candidate> out;
   size_t eligible = 0;  // keyframes [0, eligible) are far enough in time from the query
-  const double cos_limit = std::cos(options_.spatial_angle * M_PI / 180.0);
+  const double cos_limit = std::cos(options_.spatial_angle_deg * M_PI / 180.0);
   for (size_t q = 0; q < n; ++q) {
     const FrameTimer timer(ctx_, kName, keyframes_->frames[q]);
     const double tq = session_->frames[keyframes_->frames[q]].t;
@@ -144,7 +148,8 @@ std::vector<LoopClosureStage::Candidate> LoopClosureStage::ListCandidates(const 
       std::string& s = sources[m];
       if (s.find(source) == std::string::npos) s += s.empty() ? source : std::string(",") + source;
     };
-    // (a) Seed 002's buffer: keyframes sampled uniformly over the session so far, plus the most recent.
+    // (a) A buffer of keyframes sampled uniformly over the session so far, plus the most recent: old places
+    //     stay candidates however long the session grows, at a fixed cost per query.
     const size_t b = static_cast<size_t>(options_.buffer_size);
     for (size_t s = 0; s < b && eligible > 0; ++s)
       add(b == 1 ? 0 : static_cast<size_t>(std::llround(static_cast<double>(s) * (eligible - 1) / (b - 1))), "buffer");
@@ -197,7 +202,7 @@ bool LoopClosureStage::WithinDrift(const Candidate& c, const Edge& e, std::strin
   const Eigen::Isometry3d diff = odo.inverse() * e.T_i_j;
   const double path = keyframes_->path_length[c.query] - keyframes_->path_length[c.match];
   const double max_t = std::max(options_.drift_floor_translation, options_.drift_translation * path);
-  const double max_r = std::max(options_.drift_floor_rotation, options_.drift_rotation * path);
+  const double max_r = std::max(options_.drift_floor_rotation_deg, options_.drift_rotation_deg_per_m * path);
   const double dt = diff.translation().norm(), dr = RotationDeg(diff.linear());
   *why = fmt::format("differs from the odometry by {:.3f} m / {:.1f} deg over a {:.2f} m path (allowed {:.3f} m / "
                      "{:.1f} deg)",

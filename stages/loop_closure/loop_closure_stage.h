@@ -11,7 +11,7 @@
 
 #include "pipeline/config/options.h"
 #include "pipeline/core/edge.h"
-#include "pipeline/run/context.h"
+#include "pipeline/stage/context.h"
 #include "stages/decode/session.h"
 #include "stages/features/cloud_stage.h"
 #include "stages/features/features_stage.h"
@@ -24,20 +24,20 @@ namespace recon {
 struct LoopClosureOptions {
   bool enabled = true;                  // look for loops at all
   double keyframe_translation = 0.10;   // m: a new keyframe once the camera moved this far from the last one
-  double keyframe_rotation = 10.0;      // degrees: or turned this much
+  double keyframe_rotation_deg = 10.0;      // degrees: or turned this much
   int keyframe_every = 0;               // > 0: every k-th frame is a keyframe instead (motion is ignored)
   int buffer_size = 12;                 // keyframes sampled uniformly over the session so far
   int bow_top_k = 3;                    // appearance candidates per keyframe
   double min_time_gap = 5.0;            // s: keyframes closer in time are neighbours, not loops
   double spatial_radius = 1.0;          // m: spatial candidates within this under the odometry estimate
-  double spatial_angle = 45.0;          // degrees: and viewing directions within this
+  double spatial_angle_deg = 45.0;          // degrees: and viewing directions within this
   int max_candidates = 8;               // verified per keyframe, at most (best appearance first)
   int min_inliers = 40;                 // 2D verification needs this many RANSAC inliers
   double min_fitness = 0.5;             // 3D verification needs this ICP fitness
   double drift_translation = 0.10;      // fraction of the path between the keyframes the odometry may have drifted
-  double drift_rotation = 5.0;          // degrees per metre of path it may have turned wrongly
+  double drift_rotation_deg_per_m = 5.0;          // degrees per metre of path it may have turned wrongly
   double drift_floor_translation = 0.3; // m, drift allowed even over a short path
-  double drift_floor_rotation = 10.0;   // degrees
+  double drift_floor_rotation_deg = 10.0;   // degrees
   std::string vocabulary = "session";   // "session": train on the session's keyframes; else a path to a trained file
 
   void Describe(OptionVisitor& v);

@@ -8,7 +8,7 @@
 #include <optional>
 
 #include "pipeline/core/rigid.h"
-#include "pipeline/run/cached_item.h"
+#include "pipeline/stage/cached_item.h"
 #include "stages/imu/preintegration.h"
 
 namespace recon {

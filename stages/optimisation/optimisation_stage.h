@@ -6,7 +6,7 @@
 
 #include <vector>
 
-#include "pipeline/run/context.h"
+#include "pipeline/stage/context.h"
 #include "stages/loop_closure/loop_closure_stage.h"
 #include "stages/optimisation/optimiser.h"
 #include "stages/optimisation/pose_graph.h"

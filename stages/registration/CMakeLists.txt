@@ -12,5 +12,5 @@ recon_add_module(stage_registration_3d
 
 recon_add_module(stage_registration
   SOURCES registration_stage.cc register_2d.cc register_3d.cc imu_odometry.cc pair_vote.cc
-  PUBLIC_DEPS stage_registration_core stage_registration_3d stage_features stage_imu recon_run_core
+  PUBLIC_DEPS stage_registration_core stage_registration_3d stage_features stage_imu recon_stage
   PRIVATE_DEPS fmt::fmt)

@@ -31,8 +31,6 @@ void ImuOptions::Check() const {
   CheckSpecs(*this);
   filter.Check();
   noise.Check();
-  if (!(first_calibration >= 0.05)) throw OptionError("first_calibration", "must be >= 0.05 (s)");
-  if (!(recalibrate_every >= 0.05)) throw OptionError("recalibrate_every", "must be >= 0.05 (s)");
 }
 
 ImuOdometry::ImuOdometry(const SessionInfo& session, const ImuOptions& options,

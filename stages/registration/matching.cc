@@ -17,17 +17,14 @@ namespace recon {
 
 void MatchOptions::Describe(OptionVisitor& v) {
   v.Field("max_distance", &max_distance, Range(1, 128).Doc("largest Hamming distance accepted, bits (of 256)"));
-  v.Field("ratio", &ratio, Range(0, 1).Doc("best / second-best distance must be below this, in (0, 1]; 1 = off"));
+  v.Field("ratio", &ratio, Range(0, 1).OpenMin().Doc("best / second-best distance must be below this, in (0, 1]; 1 = off"));
   v.Field("mutual", &mutual, Any().Doc("keep only matches that are each other's best"));
-  v.Field("window_radius", &window_radius, Range(0, 1000).Doc("px, predicted-window search radius, > 0"));
+  v.Field("window_radius", &window_radius, Range(0, 1000).OpenMin().Doc("px, predicted-window search radius, > 0"));
   v.Field("min_matches", &min_matches, Range(3, 100000).Doc("fewer window matches: widen x2, then brute force"));
 }
 
 void MatchOptions::Check() const {
   CheckSpecs(*this);
-  if (!(ratio > 0 && ratio <= 1)) throw OptionError("ratio", "must be in (0, 1]");
-  if (!(window_radius > 0)) throw OptionError("window_radius", "must be > 0 (px)");
-  if (min_matches < 3) throw OptionError("min_matches", "must be >= 3");
 }
 
 namespace {

@@ -6,7 +6,7 @@
 #include <chrono>
 
 #include "pipeline/core/error.h"
-#include "pipeline/run/cached_item.h"
+#include "pipeline/stage/cached_item.h"
 #include "stages/registration/imu_prediction.h"
 #include "stages/registration/pair_vote.h"
 
@@ -56,14 +56,15 @@ void RegistrationOptions::Describe(OptionVisitor& v) {
               .Doc("auto (vote when the session has a gyro) | vote (2d, 3d, IMU trust vote) | none (vision only)"));
   v.Field("broken_sigma_translation", &broken_sigma_translation,
           Range(1e-3, 100).Doc("m, std of a bridged (broken) edge's translation"));
-  v.Field("broken_sigma_rotation", &broken_sigma_rotation,
-          Range(1e-3, 10).Doc("rad, std of a bridged (broken) edge's rotation"));
+  v.Field("broken_sigma_rotation_rad", &broken_sigma_rotation_rad,
+          Range(1e-3, 10).Doc("rad, std of a bridged (broken) edge's rotation").RenamedFrom("broken_sigma_rotation"));
   v.Field("gravity_window", &gravity_window, Range(0.01, 60).Doc("s of IMU data averaged for the initial gravity"));
   v.Field("seed", &seed, Range(0, 2147483647).Doc("RANSAC seed: part of every pair's key, which seeds its samples"));
   refine.Describe(v);
   v.Field("agree_translation", &combine.agree_translation,
-          Range(0, 10).Doc("m: 2d and 3d estimates closer than this (and agree_rotation) agree"));
-  v.Field("agree_rotation", &combine.agree_rotation_deg, Range(0, 180).Doc("degrees, see agree_translation"));
+          Range(0, 10).Doc("m: 2d and 3d estimates closer than this (and agree_rotation_deg) agree"));
+  v.Field("agree_rotation_deg", &combine.agree_rotation_deg,
+          Range(0, 180).Doc("degrees, see agree_translation").RenamedFrom("agree_rotation"));
   v.Field("fuse", &combine.fuse, Any().Doc("agreeing 2d and 3d estimates: fuse by information (else take 3d)"));
   v.Field("calibrate_2d", &combine.calibrate_2d,
           Any().Doc("fused pairs: grow the 2d covariance by the session's 2d-3d disagreement factor (>= 1)"));
@@ -383,7 +384,7 @@ Odometry RegistrationStage::Run() {
   broken_info_.setZero();
   broken_info_.diagonal() << Eigen::Vector3d::Constant(1.0 / (options_.broken_sigma_translation *
                                                               options_.broken_sigma_translation)),
-      Eigen::Vector3d::Constant(1.0 / (options_.broken_sigma_rotation * options_.broken_sigma_rotation));
+      Eigen::Vector3d::Constant(1.0 / (options_.broken_sigma_rotation_rad * options_.broken_sigma_rotation_rad));
   if (n > 0) {
     if (fuse_) RunFused(&stats);
     else RunVisionOnly(&stats);

@@ -19,7 +19,7 @@
 #include "pipeline/config/options.h"
 #include "pipeline/core/camera.h"
 #include "pipeline/core/edge.h"
-#include "pipeline/run/context.h"
+#include "pipeline/stage/context.h"
 #include "stages/decode/session.h"
 #include "stages/features/features_stage.h"
 #include "stages/features/cloud_stage.h"
@@ -41,7 +41,7 @@ struct RegistrationOptions {
   std::string fusion = "auto";                 // auto (vote when the session has a gyro) | vote | none: three-way
                                                // trust vote of 2D, 3D and the preintegrated IMU per pair
   double broken_sigma_translation = 0.5;       // m, standard deviation given to a bridged (broken) edge
-  double broken_sigma_rotation = 0.5;          // rad, standard deviation given to a bridged (broken) edge
+  double broken_sigma_rotation_rad = 0.5;          // rad, standard deviation given to a bridged (broken) edge
   double gravity_window = 1.0;                 // s of IMU data averaged for the initial gravity direction
   int seed = 0;                                // part of every pair's cache key, which seeds its RANSAC
   RefineOptions refine;                        // reprojection refinement of each RANSAC pose

@@ -215,7 +215,7 @@ RigidFit EstimateRigidRansac(const std::vector<Correspondence>& c, const Intrins
       ++degenerate;
       continue;
     }
-    // Seed 002: a rigid motion keeps distances, so an impure sample is usually caught here for the
+    // Pre-check: a rigid motion keeps distances, so an impure sample is usually caught here for the
     // price of six norms instead of a fit and a pass over all correspondences.
     if (!PairwiseDistancesAgree(pi, pj, options.precheck_tolerance, options.precheck_relative)) {
       ++fit.rejected_by_precheck;

@@ -37,6 +37,61 @@ std::string ErrorOf(ConfigLoader& loader, const std::string& yaml, const std::st
   return "";
 }
 
+// A field renamed to carry its unit: the former name is accepted with a warning and stays in the key.
+struct RenamedOpts {
+  double turn_deg = 10;
+  void Describe(OptionVisitor& v) { v.Field("turn_deg", &turn_deg, Range(0, 180).Doc("deg").RenamedFrom("turn")); }
+  void Check() const { CheckSpecs(*this); }
+};
+
+struct OpenOpts {
+  double ratio = 0.8;
+  void Describe(OptionVisitor& v) { v.Field("ratio", &ratio, Range(0, 1).OpenMin().Doc("in (0, 1]")); }
+  void Check() const { CheckSpecs(*this); }
+};
+
+TEST(ConfigTest, AnOpenBoundIsCheckedWhereTheRangeIsWritten) {
+  OpenOpts o;
+  ConfigLoader loader({MakeSection("s", "", &o)});
+  const std::string e = ErrorOf(loader, "s:\n  ratio: 0\n");
+  EXPECT_NE(e.find("my.yaml:2"), std::string::npos) << e;
+  EXPECT_NE(e.find("expected in (0, 1]"), std::string::npos) << e;
+  EXPECT_EQ(ErrorOf(loader, "s:\n  ratio: 1\n"), "");
+  o.ratio = 0;
+  EXPECT_THROW(o.Check(), OptionError) << "Check() applies the same open bound to values set in code";
+}
+
+TEST(ConfigTest, AFormerNameIsAcceptedWithAWarningNamingTheLine) {
+  RenamedOpts o;
+  ConfigLoader loader({MakeSection("s", "", &o)});
+  loader.ApplyText("s:\n  turn: 20\n", "old.yaml");
+  EXPECT_DOUBLE_EQ(o.turn_deg, 20);
+  ASSERT_EQ(loader.warnings().size(), 1u);
+  EXPECT_NE(loader.warnings()[0].find("old.yaml:2"), std::string::npos) << loader.warnings()[0];
+  EXPECT_NE(loader.warnings()[0].find("s.turn is now called s.turn_deg"), std::string::npos) << loader.warnings()[0];
+  EXPECT_EQ(loader.sources().at("s.turn_deg"), "old.yaml:2");
+  // The new name: no warning.
+  loader.ApplySet("s.turn_deg=30");
+  EXPECT_DOUBLE_EQ(o.turn_deg, 30);
+  EXPECT_EQ(loader.warnings().size(), 1u);
+  // The range still applies under the former name.
+  EXPECT_NE(ErrorOf(loader, "s:\n  turn: 200\n").find("s.turn_deg"), std::string::npos);
+}
+
+TEST(ConfigTest, BothNamesOfARenamedFieldAreAnError) {
+  RenamedOpts o;
+  ConfigLoader loader({MakeSection("s", "", &o)});
+  const std::string e = ErrorOf(loader, "s:\n  turn_deg: 20\n  turn: 30\n");
+  EXPECT_NE(e.find("my.yaml:3"), std::string::npos) << e;
+  EXPECT_NE(e.find("keep only turn_deg"), std::string::npos) << e;
+}
+
+TEST(ConfigTest, ARenamedFieldKeepsItsFormerNameInCacheKeys) {
+  RenamedOpts o;
+  EXPECT_EQ(CanonicalOf(o), "turn=10;") << "renaming a setting must not change the keys of cached results";
+  EXPECT_EQ(FieldNames([&](OptionVisitor& v) { o.Describe(v); }), std::vector<std::string>{"turn_deg"});
+}
+
 TEST(ConfigTest, AppliesValuesInLayers) {
   FilterOpts opts;
   ConfigLoader loader({MakeSection("filter", "doc", &opts)});

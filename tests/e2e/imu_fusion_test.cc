@@ -103,8 +103,8 @@ TEST(ImuFusionTest, OneSecondBlackoutBrokenWithoutFusionBridgedByTheImuWithIt) {
   int voted = 0, imu_bridged = 0;
   for (const Edge& e : Edges(work, "fused")) {
     if (e.j != e.i + 1) continue;
-    ASSERT_TRUE(e.diagnostics.contains("vote")) << e.i << "-" << e.j;
-    EXPECT_FALSE(e.diagnostics["vote"]["rule"].get<std::string>().empty());
+    ASSERT_TRUE(e.vote.has_value()) << e.i << "-" << e.j;
+    EXPECT_FALSE(e.vote->rule.empty());
     ++voted;
   }
   const auto graph = nlohmann::json::parse(ReadFileOrDie(work / "runs" / "fused" / "pose_graph.json"));

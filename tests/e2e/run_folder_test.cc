@@ -65,13 +65,13 @@ class RunFolderTest : public ::testing::Test {
   std::map<std::string, std::string> run_before_;
 };
 
-// The scenario of the bug report: a new depth-filter option and a junk vocabulary file fail in
-// loop closure; before, runs/r then held the new trajectory and meshes beside the old run.json.
+// The scenario of the bug report: a new depth-filter option and a junk vocabulary file fail in the
+// vocabulary stage; before, runs/r then held the new trajectory and meshes beside the old run.json.
 TEST_F(RunFolderTest, FailedRunLeavesThePreviousRunByteIdenticalAndALaterSuccessClearsTheFailure) {
   const fs::path junk = root_.path() / "junk.voc";
   std::ofstream(junk) << "not a vocabulary\n";
   const CommandResult r = Run({"--set", "depth_filter.kernel=7", "--set", "loop_closure.vocabulary=" + junk.string()});
-  ExpectPreviousRunKept(r, 3, "loop_closure", "junk.voc");
+  ExpectPreviousRunKept(r, 3, "vocabulary", "junk.voc");
   // What the failed attempt produced before it failed is kept beside its record.
   EXPECT_TRUE(fs::exists(failed_dir() / "trajectory.txt"));
   EXPECT_FALSE(fs::exists(failed_dir() / "mesh.glb"));
@@ -83,10 +83,10 @@ TEST_F(RunFolderTest, FailedRunLeavesThePreviousRunByteIdenticalAndALaterSuccess
   ASSERT_EQ(runs.size(), 1u) << runs.dump(1);
   EXPECT_EQ(runs[0]["name"], "r");
   EXPECT_EQ(runs[0]["status"], "ok");
-  EXPECT_EQ(runs[0]["last_failure"]["stage"], "loop_closure");
+  EXPECT_EQ(runs[0]["last_failure"]["stage"], "vocabulary");
   EXPECT_NE(runs[0]["last_failure"]["message"].get<std::string>().find("junk.voc"), std::string::npos);
   const CommandResult text = Recon({"inspect", work().string()});
-  EXPECT_NE(text.out.find("a later attempt failed in loop_closure (exit 3)"), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find("a later attempt failed in vocabulary (exit 3)"), std::string::npos) << text.out;
 
   // A later success replaces runs/r and removes runs/r.failed.
   const CommandResult again = Run({"--set", "depth_filter.kernel=7"});
@@ -109,7 +109,7 @@ TEST_F(RunFolderTest, WriteFailureInEveryStageAfterDecodeLeavesThePreviousRunAnd
   for (const Case& c : {Case{"depth_filter", "depth_filter", "depth_filter"}, Case{"features", "features", "features"},
                         Case{"features_3d", "features_3d", "features_3d"},
                         Case{"registration", "registration", "registration"},
-                        Case{"vocabulary", "vocabulary", "loop_closure"},
+                        Case{"vocabulary", "vocabulary", "vocabulary"},
                         Case{"optimisation", "optimisation", "optimisation"}, Case{"export", "export", "export"}}) {
     SCOPED_TRACE(c.cache_stage);
     ExpectPreviousRunKept(RunWithWriteFailure(c.cache_stage, {"--force", c.force}), 4, c.stage, "injected failure");
@@ -190,7 +190,7 @@ TEST_F(RunFolderTest, FailOnTreatsMissingMetricsAndStaleRunsAsFailures) {
 
   CommandResult c = Recon({"compare", a, failed, "--fail-on", "ate_increase>10%,stage_changed=decode", "-q"});
   EXPECT_EQ(c.exit_code, 5) << c.err;
-  EXPECT_NE(c.err.find("ate_increase>10%: MISSING (run B failed in loop_closure"), std::string::npos) << c.err;
+  EXPECT_NE(c.err.find("ate_increase>10%: MISSING (run B failed in vocabulary"), std::string::npos) << c.err;
   EXPECT_NE(c.out.find("stage_changed=decode: ok"), std::string::npos) << c.out;
 
   c = Recon({"compare", a, failed, "--fail-on", "ate_increase?>10%,stage_changed=decode", "-q"});

@@ -1,4 +1,4 @@
-#include "pipeline/eval/association.h"
+#include "pipeline/core/association.h"
 
 #include <gtest/gtest.h>
 

@@ -1,8 +1,9 @@
 """The layering of the folders, checked on what each file includes and each CMakeLists links:
 
   pipeline/core, pipeline/cache, pipeline/config  (types, file formats, the store, options)
-    -> stages/*                                   (the algorithms and their cached entries)
-      -> pipeline/run -> pipeline/cli              (the runner, the commands)
+    -> pipeline/stage                             (what a stage is written with: context, item stages)
+      -> stages/*                                 (the algorithms and their cached entries)
+        -> pipeline/run -> pipeline/cli            (the runner, the commands)
   pipeline/eval, pipeline/compare, pipeline/report read manifests and cached results, whose formats
   live in the lower layer, and never stage internals.
 
@@ -14,35 +15,28 @@ import sys
 from pathlib import Path
 
 LOWER = ("pipeline/core/", "pipeline/cache/", "pipeline/config/")
+FRAMEWORK = ("pipeline/stage/",)
 STAGES = ("stages/",)
 READERS = ("pipeline/eval/", "pipeline/compare/", "pipeline/report/")
 ABOVE_STAGES = ("pipeline/run/", "pipeline/eval/", "pipeline/compare/", "pipeline/report/", "pipeline/cli/")
 
 # (files under these folders, must not include headers under these, why)
 INCLUDE_RULES = [
-    (LOWER, STAGES + ABOVE_STAGES, "the lower layer includes nothing above it"),
-    (STAGES, ABOVE_STAGES, "a stage includes the lower layer and other stages only"),
-    (READERS, STAGES, "readers of runs include the cached formats from pipeline/core, not stage headers"),
+    (LOWER, FRAMEWORK + STAGES + ABOVE_STAGES, "the lower layer includes nothing above it"),
+    (FRAMEWORK, STAGES + ABOVE_STAGES, "the stage framework includes only the lower layer"),
+    (STAGES, ABOVE_STAGES, "a stage includes the lower layer, the stage framework and other stages only"),
+    (READERS, FRAMEWORK + STAGES, "readers of runs include the cached formats from pipeline/core, not stage code"),
 ]
 
-# The stage framework (context, item stages, cached items, progress) still lives in pipeline/run/ and is
-# moving to its own folder pipeline/stage/. Until then exactly these headers are open to stages/;
-# anything else under pipeline/run/ (the runner itself) stays closed.
-STAGE_FRAMEWORK = {
-    "pipeline/run/context.h",
-    "pipeline/run/item_stage.h",
-    "pipeline/run/cached_item.h",
-    "pipeline/run/progress.h",
-}
-
-# The same layers as link targets: a CMakeLists under the folders must not name these libraries.
-# stages/ may link recon_run_core, the library of the stage framework above.
+# The same layers as link targets: a CMakeLists under the folders must not name these libraries
+# (recon_stage is the stage framework's library).
 STAGE_TARGET = re.compile(r"^stage_\w+$")
 ABOVE_STAGE_TARGETS = {"recon_pipeline", "recon_eval", "recon_compare", "recon_report"}
 LINK_RULES = [
-    (LOWER, lambda t: STAGE_TARGET.match(t) or t in ABOVE_STAGE_TARGETS | {"recon_run_core"}),
+    (LOWER, lambda t: STAGE_TARGET.match(t) or t in ABOVE_STAGE_TARGETS | {"recon_stage"}),
+    (FRAMEWORK, lambda t: STAGE_TARGET.match(t) or t in ABOVE_STAGE_TARGETS),
     (STAGES, lambda t: t in ABOVE_STAGE_TARGETS),
-    (READERS, lambda t: STAGE_TARGET.match(t)),
+    (READERS, lambda t: STAGE_TARGET.match(t) or t in {"recon_stage", "recon_pipeline"}),
 ]
 
 INCLUDE = re.compile(r'^\s*#\s*include\s*"([^"]+)"')
@@ -58,8 +52,6 @@ def include_violations(rel, text):
         header = m.group(1)
         for folders, forbidden, why in INCLUDE_RULES:
             if not rel.startswith(folders) or not header.startswith(forbidden):
-                continue
-            if folders == STAGES and header in STAGE_FRAMEWORK:
                 continue
             yield f'{rel}:{number}: includes "{header}": {why}'
 

@@ -1,15 +1,17 @@
 // docs/architecture.md's "How to add a stage", followed step by step: a trivial stage (the fraction
 // of pixels with a valid filtered depth, per frame) declared, written in the stage shape and added to
 // a copy of the default stage table. The runner, --until, the cache and run.json must take it
-// without any other change.
+// without any other change. (The test passes the stage's options directly instead of adding a
+// config section to PipelineConfig, the second half of step 2.)
 #include <gtest/gtest.h>
 
 #include <nlohmann/json.hpp>
 
 #include <memory>
+#include <sstream>
 
 #include "pipeline/core/fs.h"
-#include "pipeline/run/item_stage.h"
+#include "pipeline/stage/item_stage.h"
 #include "pipeline/run/pipeline.h"
 #include "pipeline/run/stage_table.h"
 #include "tests/support/test_support.h"
@@ -167,6 +169,49 @@ TEST(AddStageTest, TheNewStageRunsCachesAndStopsLikeTheOthers) {
         << name;
     EXPECT_EQ(StageRecord(plain.manifest, name)->at("hits"), StageRecord(plain.manifest, name)->at("items"))
         << name << " was recomputed although only a stage was added";
+  }
+}
+
+// The stage table written out in docs/architecture.md is the one the runner uses.
+TEST(AddStageTest, TheDocumentedStageTableIsTheDefaultTable) {
+  std::istringstream doc(ReadInputFile(test::SourceDir() / "docs" / "architecture.md"));
+  const auto split = [](const std::string& cell) {
+    std::vector<std::string> out;
+    std::istringstream in(cell);
+    std::string item;
+    while (std::getline(in, item, ',')) {
+      item.erase(0, item.find_first_not_of(' '));
+      item.erase(item.find_last_not_of(' ') + 1);
+      if (!item.empty()) out.push_back(item);
+    }
+    return out;
+  };
+  std::vector<std::vector<std::string>> rows;  // the cells of each row of the stage table
+  std::string line;
+  bool in_table = false;
+  while (std::getline(doc, line)) {
+    if (line.rfind("| stage | version |", 0) == 0) {
+      in_table = true;
+      continue;
+    }
+    if (!in_table || line.rfind("|---", 0) == 0) continue;
+    if (line.empty() || line[0] != '|') break;
+    std::vector<std::string> cells;
+    std::istringstream in(line.substr(1));
+    std::string cell;
+    while (std::getline(in, cell, '|')) cells.push_back(cell);
+    rows.push_back(cells);
+  }
+  const StageTable& table = DefaultStages();
+  ASSERT_EQ(rows.size(), table.size()) << "docs/architecture.md lists a different number of stages";
+  for (size_t i = 0; i < table.size(); ++i) {
+    const StageDecl& d = table[i].decl;
+    ASSERT_GE(rows[i].size(), 6u) << "row " << i;
+    EXPECT_EQ(split(rows[i][0]), std::vector<std::string>{d.name}) << "row " << i;
+    EXPECT_EQ(split(rows[i][1]), std::vector<std::string>{std::to_string(d.version)}) << d.name;
+    EXPECT_EQ(split(rows[i][2]), std::vector<std::string>{GranularityName(d.granularity)}) << d.name;
+    EXPECT_EQ(split(rows[i][3]), d.reads) << d.name;
+    EXPECT_EQ(split(rows[i][4]), d.sections) << d.name;
   }
 }
 

@@ -34,5 +34,24 @@ TEST(DefaultConfigTest, EveryFieldHasADocLine) {
   }
 }
 
+// One spelling per kind of setting: an angle always says its unit (degrees or radians), so that
+// registration.agree_rotation_deg and vote.agree_rotation_deg cannot mean different things.
+TEST(DefaultConfigTest, AnglesCarryTheirUnitInTheName) {
+  PipelineConfig c;
+  const ConfigLoader loader = MakeConfigLoader(&c);
+  size_t angles = 0;
+  for (const ConfigSection& s : loader.sections())
+    for (const std::string& key : FieldNames(s.describe)) {
+      // Angle-valued: a word of the name (between underscores) is "rotation" or "angle".
+      const std::string words = "_" + key + "_";
+      const bool angle = words.find("_rotation_") != std::string::npos || words.find("_angle_") != std::string::npos;
+      if (!angle) continue;
+      ++angles;
+      const bool unit = key.find("_deg") != std::string::npos || key.find("_rad") != std::string::npos;
+      EXPECT_TRUE(unit) << s.name << "." << key << ": an angle without its unit in the name";
+    }
+  EXPECT_GE(angles, 8u);
+}
+
 }  // namespace
 }  // namespace recon

@@ -1,4 +1,4 @@
-#include "pipeline/run/progress.h"
+#include "pipeline/stage/progress.h"
 
 #include <fmt/format.h>
 

@@ -1,4 +1,4 @@
-#include "pipeline/run/context.h"
+#include "pipeline/stage/context.h"
 
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>

@@ -13,8 +13,8 @@
 
 #include "pipeline/cache/cache.h"
 #include "pipeline/core/error.h"
-#include "pipeline/run/context.h"
-#include "pipeline/run/progress.h"
+#include "pipeline/stage/context.h"
+#include "pipeline/stage/progress.h"
 
 namespace recon {
 

@@ -7,7 +7,7 @@
 #include <string>
 
 #include "pipeline/cache/cache.h"
-#include "pipeline/run/context.h"
+#include "pipeline/stage/context.h"
 
 namespace recon {
 

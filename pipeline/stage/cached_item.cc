@@ -1,4 +1,4 @@
-#include "pipeline/run/cached_item.h"
+#include "pipeline/stage/cached_item.h"
 
 namespace recon {
 
