@@ -38,6 +38,7 @@ struct StageFailure {
 // One stage's record in "stages": what it had to provide, what the cache held, what this run
 // computed, its timings and the keys of its results.
 struct StageRecord {
+  using Failure = StageFailure;
   std::string name;
   int version = 0;
   size_t items = 0;     // items the stage had to provide

@@ -9,27 +9,7 @@
 
 namespace recon {
 
-StageRecord StageRecordOf(const StageStats& s) {
-  StageRecord r;
-  r.name = s.stage;
-  r.version = s.version;
-  r.items = s.items;
-  r.hits = s.hits;
-  r.computed = s.computed;
-  r.damaged = s.damaged;
-  r.forced = s.forced;
-  r.failed = s.failed;
-  r.seconds = s.seconds;
-  r.compute_seconds = s.compute_seconds;
-  r.keys = s.keys;
-  r.labels = s.labels;
-  r.digest = s.digest;
-  for (const auto& f : s.failures) r.failures.push_back({f.item, f.label, f.reason});
-  r.summary = s.summary;
-  return r;
-}
-
-nlohmann::json StageStatsToJson(const StageStats& s) { return StageRecordToJson(StageRecordOf(s)); }
+nlohmann::json StageStatsToJson(const StageStats& s) { return StageRecordToJson(s); }
 
 nlohmann::json FrameTimingsToJson(const std::map<std::string, std::vector<double>>& seconds, size_t frames) {
   auto ms = [](double s) { return std::round(s * 1e6) / 1e3; };  // microsecond resolution
@@ -54,7 +34,7 @@ std::string FormatStageTable(const std::vector<StageStats>& stats, double total_
   std::string out = fmt::format("  {:<14}{:>7}{:>7}{:>10}{:>9}{:>8}{:>10}\n", "stage", "items", "hits", "computed",
                                 "damaged", "failed", "time");
   for (const StageStats& s : stats)
-    out += fmt::format("  {:<14}{:>7}{:>7}{:>10}{:>9}{:>8}{:>9.2f}s\n", s.stage, s.items, s.hits, s.computed, s.damaged,
+    out += fmt::format("  {:<14}{:>7}{:>7}{:>10}{:>9}{:>8}{:>9.2f}s\n", s.name, s.items, s.hits, s.computed, s.damaged,
                        s.failed, s.seconds);
   out += fmt::format("  {:<14}{:>50.2f}s", "total", total_seconds);
   return out;

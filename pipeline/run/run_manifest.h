@@ -16,8 +16,7 @@
 
 namespace recon {
 
-// A stage's record in the manifest, and the same as run.json writes it.
-StageRecord StageRecordOf(const StageStats& stats);
+// A stage's statistics as run.json writes them (StageStats is the manifest's StageRecord).
 nlohmann::json StageStatsToJson(const StageStats& stats);
 
 // The end-of-run table: items, hits, computed, damaged, failed and time per stage.

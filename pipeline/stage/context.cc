@@ -36,9 +36,9 @@ void RunContext::ParallelFor(size_t n, const std::function<void(size_t)>& fn) co
 StageStats& RunContext::Stats(const std::string& stage) {
   std::lock_guard<std::mutex> lock(stats_mutex_);
   for (auto& s : stats_)
-    if (s->stage == stage) return *s;
+    if (s->name == stage) return *s;
   stats_.push_back(std::make_unique<StageStats>());
-  stats_.back()->stage = stage;
+  stats_.back()->name = stage;
   return *stats_.back();
 }
 

@@ -16,32 +16,12 @@
 
 #include "pipeline/cache/cache.h"
 #include "pipeline/core/log.h"
+#include "pipeline/manifest/run_manifest.h"
 
 namespace recon {
 
-// Statistics of one stage in one run (run.json "stages").
-struct StageStats {
-  std::string stage;
-  int version = 0;
-  size_t items = 0;     // items the stage had to provide
-  size_t hits = 0;      // found complete and valid in the cache
-  size_t computed = 0;  // computed in this run (misses, forced or damaged)
-  size_t damaged = 0;   // entries found damaged and recomputed
-  size_t forced = 0;    // recomputed because of --force
-  size_t failed = 0;    // items that could not be computed (e.g. an undecodable frame)
-  double seconds = 0;   // wall time of the stage
-  double compute_seconds = 0;  // summed over computed items (CPU-side work, all threads)
-  std::vector<std::string> keys;  // item keys, in item order
-  std::vector<std::string> labels;
-  std::string digest;   // digest over all item keys: equal digests mean identical stage results
-  struct Failure {
-    size_t item;
-    std::string label;
-    std::string reason;
-  };
-  std::vector<Failure> failures;
-  nlohmann::json summary = nlohmann::json::object();  // stage-specific figures (rates, medians)
-};
+// Statistics of one stage in one run: exactly its record in run.json "stages" (pipeline/manifest).
+using StageStats = StageRecord;
 
 // Seconds of steady-clock time since t0.
 inline double SecondsSince(std::chrono::steady_clock::time_point t0) {
