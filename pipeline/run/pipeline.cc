@@ -95,13 +95,6 @@ void Evaluate(const SessionInfo& session, const std::vector<StampedPose>& trajec
 
 }  // namespace
 
-nlohmann::json StageSections() { return StageSectionsOf(DefaultStages()); }
-
-const std::vector<std::string>& StageNames() {
-  static const std::vector<std::string> names = StageNamesOf(DefaultStages());
-  return names;
-}
-
 RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const ConfigLoader& loader, Logger* log) {
   return RunPipeline(req, cfg, loader, log, DefaultStages());
 }

@@ -25,12 +25,6 @@ struct RunRequest {
 struct PipelineStage;  // pipeline/run/stage_table.h
 using StageTable = std::vector<PipelineStage>;
 
-// The stage names of DefaultStages(), in data-flow order.
-const std::vector<std::string>& StageNames();
-
-// For each stage of DefaultStages(), the config sections whose options are part of its cache keys.
-nlohmann::json StageSections();
-
 struct RunResult {
   std::filesystem::path run_dir;  // runs/<name>
   nlohmann::json manifest;        // what run.json holds
