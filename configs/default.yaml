@@ -212,6 +212,18 @@ optimisation:
   gravity_max_force_error: 0.5     # m/s^2: windows whose mean force is farther from 9.81 are skipped
   threads: 0                       # threads; 0: hardware concurrency
 
+# ba: keyframe bundle adjustment (poses and landmarks) after the pose graph.
+ba:
+  mode: global                     # off | local (overlapping windows along the session) | global (all keyframes) | both
+  window: 10                       # keyframes per local window (windows overlap by half)
+  covisible: 3                     # following keyframes each keyframe is matched with
+  match_radius: 10                 # px: matches within this of the predicted position
+  pixel_sigma: 1                   # px, keypoint noise at pyramid level 0
+  depth_residual: true             # also weigh the measured depth (Kinect noise model)
+  min_observations: 30             # a keyframe with fewer landmark observations is held at its pose-graph pose
+  rounds: 2                        # solves per problem, chi2 outliers removed between them
+  max_iterations: 30               # Levenberg-Marquardt iterations per solve
+
 # export: which maps to write, from which frames.
 export:
   mesh: true                       # write mesh.glb and mesh.ply (TSDF fusion + marching cubes)

@@ -72,4 +72,13 @@ std::string FormatMetrics(const TrajectoryMetrics& m) {
   return out;
 }
 
+nlohmann::json StepErrorSplitToJson(const StepErrorSplit& split) {
+  nlohmann::json j = {{"at_keyframes", OptionalStatsToJson(split.at_keyframes)},
+                      {"elsewhere", OptionalStatsToJson(split.elsewhere)},
+                      {"ratio", nullptr}};
+  if (split.at_keyframes && split.elsewhere && split.elsewhere->rmse > 0)
+    j["ratio"] = split.at_keyframes->rmse / split.elsewhere->rmse;
+  return j;
+}
+
 }  // namespace recon

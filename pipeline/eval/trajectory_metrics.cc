@@ -7,6 +7,7 @@
 #include <cmath>
 
 #include "pipeline/core/error.h"
+#include "pipeline/eval/interpolate.h"
 
 namespace recon {
 
@@ -170,6 +171,38 @@ TrajectoryMetrics EvaluateTrajectory(const std::vector<StampedPose>& groundtruth
   m.ate_m = ComputeErrorStats(std::move(ate));
   ComputeRpe(times, est_poses, gt_poses, options.rpe_delta, sim.scale, &m);
   return m;
+}
+
+StepErrorSplit OneFrameErrorSplit(const std::vector<StampedPose>& groundtruth, const std::vector<StampedPose>& estimate,
+                                  const std::vector<double>& keyframe_times, double max_gap, double max_dt) {
+  const auto by_time = [](const StampedPose& a, const StampedPose& b) { return a.t < b.t; };
+  std::vector<StampedPose> gt = groundtruth, est = estimate;
+  std::sort(gt.begin(), gt.end(), by_time);
+  std::sort(est.begin(), est.end(), by_time);
+  std::vector<double> keyframes = keyframe_times;
+  std::sort(keyframes.begin(), keyframes.end());
+  // Interpolated where the ground truth is dense, else its pose at the same time (within max_dt).
+  const auto truth = [&](double t) -> std::optional<Eigen::Isometry3d> {
+    if (auto p = InterpolatePose(gt, t, max_gap)) return p;
+    const auto it = std::lower_bound(gt.begin(), gt.end(), t, [](const StampedPose& g, double v) { return g.t < v; });
+    for (auto c : {it, it == gt.begin() ? it : it - 1})
+      if (c != gt.end() && std::abs(c->t - t) <= max_dt) return c->world_from_cam;
+    return std::nullopt;
+  };
+  std::vector<double> at, other;
+  for (size_t k = 1; k < est.size(); ++k) {
+    const auto a = truth(est[k - 1].t), b = truth(est[k].t);
+    if (!a || !b) continue;
+    const Eigen::Isometry3d gt_step = a->inverse() * *b;
+    const Eigen::Isometry3d est_step = est[k - 1].world_from_cam.inverse() * est[k].world_from_cam;
+    const double e = (gt_step.inverse() * est_step).translation().norm();
+    const bool keyframe = std::binary_search(keyframes.begin(), keyframes.end(), est[k].t);
+    (keyframe ? at : other).push_back(e);
+  }
+  StepErrorSplit out;
+  if (!at.empty()) out.at_keyframes = ComputeErrorStats(std::move(at));
+  if (!other.empty()) out.elsewhere = ComputeErrorStats(std::move(other));
+  return out;
 }
 
 }  // namespace recon

@@ -80,6 +80,22 @@ struct Similarity {
 };
 Similarity UmeyamaAlignment(const Eigen::Matrix3Xd& src, const Eigen::Matrix3Xd& dst, bool with_scale);
 
+// The relative pose error over one frame, split by where the step ends: at a keyframe, or at any other
+// frame. A trajectory whose frames follow corrected keyframes jumps at the keyframes if each frame
+// took only the correction of the keyframe before it; both figures then differ. Each step (k-1, k) of
+// the time-sorted estimate is compared with the ground truth interpolated at its two times (poses
+// more than `max_gap` s apart are not interpolated across; a ground-truth pose within `max_dt` of the
+// time is taken instead, for ground truth sampled at the frames only); the error is the translation of
+// (gt_{k-1}^-1 gt_k)^-1 (est_{k-1}^-1 est_k), m.
+struct StepErrorSplit {
+  std::optional<ErrorStats> at_keyframes;  // steps into a keyframe (none: no such step)
+  std::optional<ErrorStats> elsewhere;
+};
+StepErrorSplit OneFrameErrorSplit(const std::vector<StampedPose>& groundtruth, const std::vector<StampedPose>& estimate,
+                                  const std::vector<double>& keyframe_times, double max_gap, double max_dt);
+// {"at_keyframes": stats or null, "elsewhere": stats or null, "ratio": RMSE at / elsewhere (null unless both)}.
+nlohmann::json StepErrorSplitToJson(const StepErrorSplit& split);
+
 // Statistics of a set of errors (median of an even count: mean of the two middle values, as numpy).
 ErrorStats ComputeErrorStats(std::vector<double> errors);
 

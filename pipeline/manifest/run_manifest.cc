@@ -192,6 +192,7 @@ json ToJson(const RunManifest& m) {
                                                             {"session", &m.session},
                                                             {"metrics", &m.metrics},
                                                             {"metrics_odometry", &m.metrics_odometry},
+                                                            {"metrics_pose_graph", &m.metrics_pose_graph},
                                                             {"stage_sections", &m.stage_sections}};
   for (const auto& [key, value] : open_ended)
     if (!value->is_null()) j[key] = *value;
@@ -244,6 +245,7 @@ RunManifest RunManifestFromJson(const json& j, const std::string& source) {
   f.Get("session", &m.session, AsObject);
   f.Get("metrics", &m.metrics, AsObject);
   f.Get("metrics_odometry", &m.metrics_odometry, AsObject);
+  f.Get("metrics_pose_graph", &m.metrics_pose_graph, AsObject);
   f.Get("stage_sections", &m.stage_sections, AsObject);
   return m;
 }

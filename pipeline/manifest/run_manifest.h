@@ -92,6 +92,7 @@ struct RunManifest {
   nlohmann::json session;           // the session read (path, format, frames, intrinsics, ...)
   nlohmann::json metrics;           // the trajectory against ground truth (when there is one)
   nlohmann::json metrics_odometry;  // the same for the odometry-only trajectory
+  nlohmann::json metrics_pose_graph;  // and for the pose graph's alone (when bundle adjustment ran)
   nlohmann::json stage_sections;    // stage -> the config sections in its cache keys
 
   // The first record of stage `name`, or nullptr.

@@ -36,15 +36,17 @@ void CheckStageName(const std::vector<std::string>& names, const std::string& na
   throw UsageError(fmt::format("{} {}: unknown stage (stages: {})", flag, name, list));
 }
 
-// The odometry-only trajectory's ATE (run.json "metrics_odometry"), to compare with the optimised one.
-void EvaluateOdometry(const SessionInfo& session, const std::vector<StampedPose>& odometry, const PipelineConfig& cfg,
-                      nlohmann::json* m) {
+// An earlier trajectory's accuracy, to compare with the final one: the odometry (run.json
+// "metrics_odometry", odometry.txt) and, when bundle adjustment ran, the pose graph's alone
+// ("metrics_pose_graph").
+void EvaluateEarlier(const SessionInfo& session, const std::vector<StampedPose>& trajectory, const PipelineConfig& cfg,
+                     const char* key, const char* file, nlohmann::json* m) {
   if (!cfg.run.evaluate || session.groundtruth_file.empty()) return;
   const std::vector<StampedPose>& gt = session.groundtruth;
   try {
-    nlohmann::json j = MetricsToJson(EvaluateTrajectory(gt, odometry, cfg.eval));
-    j["trajectory"] = "odometry.txt";
-    (*m)["metrics_odometry"] = j;
+    nlohmann::json j = MetricsToJson(EvaluateTrajectory(gt, trajectory, cfg.eval));
+    if (file != nullptr) j["trajectory"] = file;
+    (*m)[key] = j;
   } catch (const InputError&) {
   }
 }
@@ -72,13 +74,17 @@ nlohmann::json EvaluatePairs(const std::vector<StampedPose>& gt, const std::vect
 // Evaluates the trajectory against the session's ground truth (when it has one): eval.json and
 // run.json "metrics". Too few associated poses is a warning, not a failure.
 void Evaluate(const SessionInfo& session, const std::vector<StampedPose>& trajectory, const std::vector<Edge>& edges,
-              const PipelineConfig& cfg, Logger* log, const std::filesystem::path& run_dir, nlohmann::json* m) {
+              const std::vector<double>& keyframe_times, const PipelineConfig& cfg, Logger* log,
+              const std::filesystem::path& run_dir, nlohmann::json* m) {
   if (!cfg.run.evaluate || session.groundtruth_file.empty()) return;
   const std::vector<StampedPose>& gt = session.groundtruth;
   try {
     const TrajectoryMetrics metrics = EvaluateTrajectory(gt, trajectory, cfg.eval);
     nlohmann::json j = MetricsToJson(metrics, /*per_pose=*/true);
     j["pairs"] = EvaluatePairs(gt, edges, cfg.eval);
+    // Steps into keyframes against the others (a trajectory anchored to its keyframes must not jump there).
+    if (!keyframe_times.empty())
+      j["rpe_one_frame"] = StepErrorSplitToJson(OneFrameErrorSplit(gt, trajectory, keyframe_times, 0.05, cfg.eval.max_dt));
     j["trajectory"] = "trajectory.txt";
     WriteFileAtomic(run_dir / "eval.json", j.dump(1) + "\n");
     (*m)["outputs"]["eval"] = "eval.json";
@@ -185,8 +191,14 @@ RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const Co
       stage = stages[i].decl.name;
       stages[i].run(step);
       if (i != evaluate_after) continue;
-      if (results.optimisation) EvaluateOdometry(session, results.registration->trajectory, cfg, &m);
-      Evaluate(session, *results.Trajectory(), results.registration->edges, cfg, log, out, &m);
+      if (results.optimisation)
+        EvaluateEarlier(session, results.registration->trajectory, cfg, "metrics_odometry", "odometry.txt", &m);
+      if (results.ba && results.ba->summary.value("ran", false))
+        EvaluateEarlier(session, results.optimisation->trajectory, cfg, "metrics_pose_graph", nullptr, &m);
+      std::vector<double> keyframe_times;
+      if (results.optimisation)
+        for (const PoseGraphNode& n : results.optimisation->graph.nodes) keyframe_times.push_back(n.t);
+      Evaluate(session, *results.Trajectory(), results.registration->edges, keyframe_times, cfg, log, out, &m);
     }
     return finish_ok();
   } catch (const Error& e) {

@@ -14,6 +14,7 @@
 #include "stages/export/export_stage.h"
 #include "stages/loop_closure/loop_closure_stage.h"
 #include "stages/loop_closure/vocabulary.h"
+#include "stages/ba/ba_stage.h"
 #include "stages/optimisation/optimiser.h"
 #include "stages/registration/global_registration.h"
 #include "stages/registration/icp.h"
@@ -48,6 +49,7 @@ struct PipelineConfig {
   LoopClosureOptions loop_closure;
   VocabularyOptions vocabulary;
   OptimiserOptions optimisation;
+  BaOptions ba;
   ExportConfig exporting;
   EvalOptions eval;
 };

@@ -121,6 +121,20 @@ void StepOptimise(StageStep& s) {
   s.manifest["outputs"]["pose_graph"] = "pose_graph.json";
 }
 
+// The bundle-adjusted trajectory (trajectory.txt) and keyframe poses (ba_keyframes.txt, TUM).
+void StepBundleAdjust(StageStep& s) {
+  StageResults& r = s.results;
+  r.ba = BaStage(&s.ctx, {*r.features, *r.registration, *r.optimisation},
+                 {s.config.ba, s.config.matching, s.config.features.scale_factor})
+             .Run();
+  WriteFileAtomic(s.run_dir / "trajectory.txt", FormatTumTrajectory(r.ba->trajectory));
+  std::vector<StampedPose> keyframes;
+  for (size_t k = 0; k < r.ba->poses.size(); ++k)
+    keyframes.push_back({r.optimisation->graph.nodes[k].t, r.ba->poses[k]});
+  WriteFileAtomic(s.run_dir / "ba_keyframes.txt", FormatTumTrajectory(keyframes));
+  s.manifest["outputs"]["ba_keyframes"] = "ba_keyframes.txt";
+}
+
 // The maps (mesh.glb / .ply, map.bt / .ot, occupancy grid, cloud.ply) from the final trajectory.
 void StepExport(StageStep& s) {
   StageResults& r = s.results;
@@ -135,6 +149,7 @@ void StepExport(StageStep& s) {
 }  // namespace
 
 const std::vector<StampedPose>* StageResults::Trajectory() const {
+  if (ba) return &ba->trajectory;
   if (optimisation) return &optimisation->trajectory;
   if (registration) return &registration->trajectory;
   return nullptr;
@@ -170,7 +185,10 @@ const StageTable& DefaultStages() {
       {StageDecl{OptimisationStage::kName, OptimisationStage::kVersion, G::kSession, {"registration", "loop_closure"},
         {"optimisation"}, "the optimised keyframe pose graph and trajectory"},
        StepOptimise, /*trajectory=*/true},
-      {StageDecl{ExportStage::kName, ExportStage::kVersion, G::kSession, {"decode", "depth_filter", "registration", "optimisation"},
+      {StageDecl{BaStage::kName, BaStage::kVersion, G::kSession, {"features", "registration", "optimisation"},
+        {"ba", "matching"}, "keyframe poses refined with the landmarks they see; the trajectory anchored to them"},
+       StepBundleAdjust, /*trajectory=*/true},
+      {StageDecl{ExportStage::kName, ExportStage::kVersion, G::kSession, {"decode", "depth_filter", "registration", "optimisation", "ba"},
         {"export", "tsdf", "mesh", "gltf", "octomap", "occupancy"},
         "mesh, OctoMap, occupancy grid and point cloud (one entry per artefact)"},
        StepExport},

@@ -23,6 +23,7 @@
 #include "stages/features/cloud_stage.h"
 #include "stages/features/features_stage.h"
 #include "stages/loop_closure/loop_closure_stage.h"
+#include "stages/ba/ba_stage.h"
 #include "stages/optimisation/optimisation_stage.h"
 #include "stages/registration/registration_stage.h"
 
@@ -40,10 +41,12 @@ struct StageResults {
   std::optional<KeyframeVocabulary> vocabulary;
   std::optional<LoopClosureResult> loop_closure;
   std::optional<OptimisationResult> optimisation;
+  std::optional<BaResult> ba;
   // Results of stages that are not in DefaultStages() (a table extended by a test or a tool), by stage name.
   std::map<std::string, std::shared_ptr<void>> extra;
 
-  // The session's best trajectory so far: optimised, else the odometry; null before registration.
+  // The session's best trajectory so far: bundle-adjusted, else optimised, else the odometry; null
+  // before registration.
   const std::vector<StampedPose>* Trajectory() const;
 };
 
@@ -68,7 +71,7 @@ struct PipelineStage {
 using StageTable = std::vector<PipelineStage>;
 
 // decode -> depth_filter -> features -> features_3d -> registration -> vocabulary -> loop_closure ->
-// optimisation -> export.
+// optimisation -> ba -> export.
 const StageTable& DefaultStages();
 
 // The names, in order.

@@ -10,6 +10,7 @@
 #include "pipeline/core/rigid.h"
 #include "pipeline/stage/cached_item.h"
 #include "stages/imu/preintegration.h"
+#include "stages/optimisation/anchoring.h"
 
 namespace recon {
 namespace {
@@ -242,17 +243,14 @@ OptimisationResult OptimisationStage::Run() {
 }
 
 std::vector<StampedPose> OptimisationStage::Trajectory() const {
-  std::vector<StampedPose> out = odometry_;
-  if (optimised_.nodes.empty()) return out;
-  // Node n's correction applies to the frames from it up to the next keyframe.
-  size_t n = 0;
-  for (StampedPose& p : out) {
-    while (n + 1 < optimised_.nodes.size() && optimised_.nodes[n + 1].t <= p.t) ++n;
-    const Eigen::Isometry3d correction =
-        optimised_.nodes[n].world_from_cam * initial_.nodes[n].world_from_cam.inverse();
-    p.world_from_cam = correction * p.world_from_cam;
-  }
-  return out;
+  if (optimised_.nodes.empty()) return odometry_;
+  std::map<int, size_t> position;  // session frame -> index into odometry_
+  for (size_t k = 0; k < registration_->frames.size(); ++k) position[static_cast<int>(registration_->frames[k])] = k;
+  std::vector<KeyframeCorrection> keyframes;
+  for (size_t n = 0; n < optimised_.nodes.size(); ++n)
+    keyframes.push_back({position.at(optimised_.nodes[n].id), initial_.nodes[n].world_from_cam,
+                         optimised_.nodes[n].world_from_cam});
+  return AnchorToKeyframes(odometry_, keyframes);
 }
 
 }  // namespace recon

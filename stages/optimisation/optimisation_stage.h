@@ -1,6 +1,6 @@
 // The optimisation stage: the keyframe pose graph (odometry between consecutive keyframes composed
 // from the frame-to-frame chain, broken stretches as `broken` edges, verified loops) optimised with
-// Ceres, and every frame re-anchored to its keyframe afterwards. One cached item per session, keyed by
+// Ceres, and every frame re-anchored to the keyframes around it afterwards. One cached item per session, keyed by
 // the graph itself and the optimiser options.
 #pragma once
 
@@ -26,7 +26,7 @@ struct OptimisationResult {
   PoseGraph graph;                 // optimised
   nlohmann::json summary;          // what the optimiser reported (cost, iterations, pruned edges), as cached
   // Every frame's pose after optimisation: keyframes from the graph, the others re-anchored to the
-  // keyframe before them.
+  // keyframes on both sides (anchoring.h).
   std::vector<StampedPose> trajectory;
 };
 

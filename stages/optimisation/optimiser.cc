@@ -1,4 +1,5 @@
 #include "stages/optimisation/optimiser.h"
+#include "stages/optimisation/relative_pose_error.h"
 
 #include <ceres/ceres.h>
 #include <ceres/manifold.h>
@@ -62,7 +63,6 @@ void OptimiserOptions::Check() const {
 
 namespace {
 
-using Pose7 = std::array<double, 7>;  // x y z qx qy qz qw: one Ceres parameter block per node
 using PoseManifold = ceres::ProductManifold<ceres::EuclideanManifold<3>, ceres::EigenQuaternionManifold>;
 using EdgeEnds = std::array<size_t, 2>;    // node indices of an edge's i and j
 constexpr double kSwitchedOffBelow = 0.5;  // a switch below this counts as a rejected loop
@@ -74,71 +74,6 @@ constexpr double kStageFunctionTolerance = 1e-3;
 // Levenberg-Marquardt starts nearly at Gauss-Newton (Ceres's default, 1e4, costs pose graphs started
 // from odometry ~1.5x the iterations).
 constexpr double kInitialTrustRegionRadius = 1e8;
-
-Pose7 ToPose7(const Eigen::Isometry3d& T) {
-  const Eigen::Quaterniond q = Eigen::Quaterniond(T.linear()).normalized();
-  const Eigen::Vector3d p = T.translation();
-  return {p.x(), p.y(), p.z(), q.x(), q.y(), q.z(), q.w()};
-}
-
-Eigen::Isometry3d FromPose7(const Pose7& v) {
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear() = Eigen::Quaterniond(v[6], v[3], v[4], v[5]).normalized().toRotationMatrix();
-  T.translation() = Eigen::Vector3d(v[0], v[1], v[2]);
-  return T;
-}
-
-// S with S^T S = information: the Cholesky factor L^T when information is positive definite, else
-// diag(sqrt(max(lambda, 0))) V^T from its eigen-decomposition (rank-deficient information).
-Eigen::Matrix<double, 6, 6> SqrtInformation(const Information6& information) {
-  const Information6 sym = 0.5 * (information + information.transpose());
-  const Eigen::LLT<Information6> llt(sym);
-  if (llt.info() == Eigen::Success) return llt.matrixU();
-  const Eigen::SelfAdjointEigenSolver<Information6> eig(sym);
-  return eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal() * eig.eigenvectors().transpose();
-}
-
-// r = S [R_meas^T (t_est - t_meas); 2 vec(q_meas^-1 q_est)] with T_est = T_i^-1 T_j (optimiser.h), as in
-// Ceres's pose_graph_3d but with the translation error expressed in the measured frame, which makes it
-// the right perturbation of T_meas that Information6 is defined over.
-class RelativePoseError {
- public:
-  RelativePoseError(const Eigen::Isometry3d& T_i_j, const Information6& information)
-      : q_meas_inv_(Eigen::Quaterniond(T_i_j.linear()).normalized().conjugate()),
-        R_meas_t_(T_i_j.linear().transpose()),
-        t_meas_(T_i_j.translation()),
-        sqrt_information_(SqrtInformation(information)) {}
-
-  template <typename T>
-  bool operator()(const T* pose_i, const T* pose_j, T* residual) const {
-    using Vec3 = Eigen::Matrix<T, 3, 1>;
-    const Eigen::Map<const Vec3> p_i(pose_i), p_j(pose_j);
-    const Eigen::Map<const Eigen::Quaternion<T>> q_i(pose_i + 3), q_j(pose_j + 3);
-    const Eigen::Quaternion<T> q_i_inv = q_i.conjugate();
-    const Eigen::Quaternion<T> q_est = q_i_inv * q_j;
-    const Vec3 t_est = q_i_inv * (p_j - p_i);
-    const Eigen::Quaternion<T> dq = q_meas_inv_.template cast<T>() * q_est;
-    // q and -q are one rotation: take the representative near the identity so that 2 vec(dq) ~ phi.
-    const T sign = dq.w() < T(0) ? T(-1) : T(1);
-    Eigen::Matrix<T, 6, 1> e;
-    e.template head<3>() = R_meas_t_.template cast<T>() * (t_est - t_meas_.template cast<T>());
-    e.template tail<3>() = T(2) * sign * dq.vec();
-    Eigen::Map<Eigen::Matrix<T, 6, 1>> r(residual);
-    r = sqrt_information_.template cast<T>() * e;
-    return true;
-  }
-
-  static ceres::CostFunction* Create(const PoseGraphEdge& edge) {
-    return new ceres::AutoDiffCostFunction<RelativePoseError, 6, 7, 7>(
-        new RelativePoseError(edge.T_i_j, edge.information));
-  }
-
- private:
-  Eigen::Quaterniond q_meas_inv_;
-  Eigen::Matrix3d R_meas_t_;
-  Eigen::Vector3d t_meas_;
-  Eigen::Matrix<double, 6, 6> sqrt_information_;
-};
 
 // Switchable constraint: s * r with s in [0, 1] its own parameter (linear switch function).
 class SwitchedRelativePoseError {
@@ -209,7 +144,7 @@ std::vector<char> AnchoredNodes(const PoseGraph& graph, const std::vector<EdgeEn
   return anchored;
 }
 
-double EdgeChi2(const PoseGraphEdge& edge, const Pose7& pose_i, const Pose7& pose_j) {
+double EdgeChi2(const PoseGraphEdge& edge, const PoseBlock& pose_i, const PoseBlock& pose_j) {
   Eigen::Matrix<double, 6, 1> r;
   RelativePoseError(edge.T_i_j, edge.information)(pose_i.data(), pose_j.data(), r.data());
   return r.squaredNorm();
@@ -238,7 +173,7 @@ class GraphSolver {
       ends_.push_back({index.at(e.i), index.at(e.j)});
       has_loops_ = has_loops_ || e.type == "loop";
     }
-    for (const PoseGraphNode& n : graph.nodes) poses_.push_back(ToPose7(n.world_from_cam));
+    for (const PoseGraphNode& n : graph.nodes) poses_.push_back(ToPoseBlock(n.world_from_cam));
   }
 
   // Builds the stage's problem and solves it; with `cost` given, only evaluates the cost at the poses.
@@ -265,9 +200,9 @@ class GraphSolver {
       double* pose_i = poses_[ends_[e][0]].data();
       double* pose_j = poses_[ends_[e][1]].data();
       if (edge.type != "loop") {
-        problem.AddResidualBlock(RelativePoseError::Create(edge), nullptr, pose_i, pose_j);
+        problem.AddResidualBlock(RelativePoseError::Create(edge.T_i_j, edge.information), nullptr, pose_i, pose_j);
       } else if (!stage.switches) {
-        problem.AddResidualBlock(RelativePoseError::Create(edge), loss.get(), pose_i, pose_j);
+        problem.AddResidualBlock(RelativePoseError::Create(edge.T_i_j, edge.information), loss.get(), pose_i, pose_j);
       } else {
         double* s = &switches_[e];
         problem.AddResidualBlock(SwitchedRelativePoseError::Create(edge), loss.get(), pose_i, pose_j, s);
@@ -334,7 +269,7 @@ class GraphSolver {
   // Writes the estimate into `graph`; nodes never free in a solve keep their exact input pose.
   void WritePoses(PoseGraph* graph) const {
     for (size_t k = 0; k < poses_.size(); ++k)
-      if (moved_[k]) graph->nodes[k].world_from_cam = FromPose7(poses_[k]);
+      if (moved_[k]) graph->nodes[k].world_from_cam = FromPoseBlock(poses_[k]);
   }
 
  private:
@@ -342,7 +277,7 @@ class GraphSolver {
   const PoseGraph& graph_;
   ceres::SparseLinearAlgebraLibraryType library_;
   std::vector<EdgeEnds> ends_;
-  std::vector<Pose7> poses_;
+  std::vector<PoseBlock> poses_;
   std::vector<double> switches_;
   std::vector<char> anchored_;  // of the last problem built
   std::vector<char> moved_;     // per node: free in some solve
@@ -451,14 +386,15 @@ OptimiserSummary OptimisePoseGraph(const OptimiserOptions& options, PoseGraph* g
 Eigen::Matrix<double, 6, 1> RelativePoseResidual(const Eigen::Isometry3d& world_from_i,
                                                  const Eigen::Isometry3d& world_from_j, const PoseGraphEdge& edge) {
   Eigen::Matrix<double, 6, 1> r;
-  RelativePoseError(edge.T_i_j, edge.information)(ToPose7(world_from_i).data(), ToPose7(world_from_j).data(), r.data());
+  RelativePoseError(edge.T_i_j, edge.information)(ToPoseBlock(world_from_i).data(), ToPoseBlock(world_from_j).data(),
+                                                  r.data());
   return r;
 }
 
 Eigen::Matrix<double, 6, 12> RelativePoseJacobian(const Eigen::Isometry3d& world_from_i,
                                                   const Eigen::Isometry3d& world_from_j, const PoseGraphEdge& edge) {
-  const std::unique_ptr<ceres::CostFunction> cost(RelativePoseError::Create(edge));
-  const Pose7 pi = ToPose7(world_from_i), pj = ToPose7(world_from_j);
+  const std::unique_ptr<ceres::CostFunction> cost(RelativePoseError::Create(edge.T_i_j, edge.information));
+  const PoseBlock pi = ToPoseBlock(world_from_i), pj = ToPoseBlock(world_from_j);
   const double* parameters[2] = {pi.data(), pj.data()};
   Eigen::Matrix<double, 6, 7, Eigen::RowMajor> ambient_i, ambient_j;
   double* jacobians[2] = {ambient_i.data(), ambient_j.data()};

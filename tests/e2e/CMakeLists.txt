@@ -1,6 +1,7 @@
 add_library(recon_e2e_support STATIC e2e_support.cc tum_modes.cc)
 target_link_libraries(recon_e2e_support PUBLIC recon_test_support recon_core recon_manifest nlohmann_json::nlohmann_json GTest::gtest)
 
+recon_add_test(e2e_ba_test SOURCES ba_test.cc DEPS recon_e2e_support)
 recon_add_test(e2e_cache_test SOURCES cache_behaviour_test.cc DEPS recon_e2e_support)
 recon_add_test(e2e_kill_test SOURCES kill_test.cc DEPS recon_e2e_support)
 recon_add_test(e2e_bad_input_test SOURCES bad_input_test.cc DEPS recon_e2e_support opencv_imgcodecs)

@@ -34,6 +34,11 @@ TEST(LoopClosureTest, CabinetLoopFromTheEndToTheStartIsFoundAndImprovesTheTrajec
   RecordProperty("ate_optimised", std::to_string(optimised));
   EXPECT_LE(optimised, 0.05);
   EXPECT_LT(optimised, odometry);
+  // Cabinet's ORB features hardly recur between keyframes (its 2D registration mostly fails): the bundle
+  // adjustment must step aside and say so rather than move the keyframes on a few landmarks.
+  const nlohmann::json ba = StageOf(run, "ba")["summary"];
+  EXPECT_FALSE(ba["ran"].get<bool>()) << ba.dump();
+  EXPECT_NE(ba["reason"].get<std::string>().find("ba.min_observations"), std::string::npos);
 }
 
 // ATE of the graph's nodes against the ground truth at the node times.

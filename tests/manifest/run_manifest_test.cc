@@ -110,7 +110,7 @@ TEST_F(WrittenManifestTest, CompleteRunIsWrittenBackByteForByte) {
   std::vector<std::string> names;
   for (const StageRecord& s : m.stages) names.push_back(s.name);
   EXPECT_EQ(names, (std::vector<std::string>{"decode", "depth_filter", "features", "features_3d", "registration",
-                                             "vocabulary", "loop_closure", "optimisation", "export"}));
+                                             "vocabulary", "loop_closure", "optimisation", "ba", "export"}));
   ASSERT_NE(m.Stage("decode"), nullptr);
   EXPECT_EQ(m.Stage("decode")->items, 9u);
   EXPECT_EQ(m.Stage("decode")->keys.size(), 9u);
