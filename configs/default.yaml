@@ -195,6 +195,15 @@ vocabulary:
   max_descriptors: 200000          # training sample cap, descriptors (uniform deterministic subsample)
   kmeans_iterations: 10            # k-majority centre updates per node
 
+# loop_closure, acceptance: strict single-estimate tests, consistency with the odometry and between loops (PCM).
+loop_acceptance:
+  strict_2d_min_inliers: 60        # a loop with only a 2D estimate needs this many RANSAC inliers, count
+  strict_2d_min_inlier_ratio: 0.6  # and this fraction of its correspondences as inliers, 1
+  strict_3d_min_fitness: 0.7       # a loop with only a 3D estimate needs this ICP fitness, fraction of source points
+  strict_3d_max_rmse_ratio: 1.25   # and an inlier RMSE at most this multiple of the noise model's, 1
+  consistency: true                # each loop against the odometry's covariance, then the largest pairwise consistent set (PCM)
+  consistency_confidence: 0.999    # a cycle is consistent below this chi-square(6) quantile, probability
+
 # optimisation: Ceres pose graph over the keyframes, robust loop edges.
 optimisation:
   loss: cauchy                     # robust loss on loop edges (others are never robustified)
@@ -220,7 +229,7 @@ ba:
   match_radius: 10                 # px: matches within this of the predicted position
   pixel_sigma: 1                   # px, keypoint noise at pyramid level 0
   depth_residual: true             # also weigh the measured depth (Kinect noise model)
-  min_observations: 30             # a keyframe with fewer landmark observations is held at its pose-graph pose
+  min_observations: 30             # landmark observations a keyframe needs (fewer: held in the probe; median below: not run)
   rounds: 2                        # solves per problem, chi2 outliers removed between them
   max_iterations: 30               # Levenberg-Marquardt iterations per solve
 

@@ -63,6 +63,15 @@ EdgeRow ParseEdge(const nlohmann::json& e, double t0) {
 
 std::string Count(double v) { return std::isfinite(v) ? fmt::format("{:.0f}", v) : "–"; }
 
+// A candidate's verdict with its rule or its reason ("accepted (strict_3d)", "rejected: ..."); runs
+// before the acceptance rules wrote the whole verdict as one text.
+std::string VerdictText(const nlohmann::json& c) {
+  const std::string verdict = JsonText(c, "verdict");
+  if (c.contains("rule")) return verdict + " (" + JsonText(c, "rule") + ")";
+  if (c.contains("reason")) return verdict + ": " + JsonText(c, "reason");
+  return verdict;
+}
+
 }  // namespace
 
 std::map<std::pair<int, int>, LoopWeight> LoopWeights(const nlohmann::json& graph) {
@@ -159,7 +168,7 @@ std::string LoopsSection(const RunData& d) {
     const auto w = weights.find({static_cast<int>(JsonNumber(l, "i", -1)), static_cast<int>(JsonNumber(l, "j", -1))});
     rejected_by_graph += w != weights.end() && w->second.Rejected() ? 1 : 0;
   }
-  out += fmt::format("<p>{} keyframes; {} candidate pairs checked, {} verified; <b>{} loop closure{}</b> in the "
+  out += fmt::format("<p>{} keyframes; {} candidate pairs checked, {} accepted; <b>{} loop closure{}</b> in the "
                      "pose graph, {} of them rejected by the optimiser (robust loss / pruning).</p>\n",
                      keyframes, candidates.size(), accepted, loops.size(), loops.size() == 1 ? "" : "s",
                      rejected_by_graph);
@@ -196,7 +205,7 @@ std::string LoopsSection(const RunData& d) {
                          c.value("accepted", false) ? " class=\"goodrow\"" : "", Escape(JsonText(c, "i", "?")),
                          Escape(JsonText(c, "j", "?")), Escape(JsonText(c, "sources", "–")),
                          Fixed(JsonNumber(c, "bow_score", kNaN), 4), Escape(JsonText(c, "inliers", "–")),
-                         Escape(JsonText(c, "verdict")));
+                         Escape(VerdictText(c)));
     }
     if (candidates.size() > kMaxRows)
       out += fmt::format("<tr><td colspan=\"6\">… {} more in loops.json</td></tr>\n", candidates.size() - kMaxRows);

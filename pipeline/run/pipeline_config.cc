@@ -37,6 +37,10 @@ ConfigLoader MakeConfigLoader(PipelineConfig* c) {
                   &c->loop_closure),
       MakeSection("vocabulary", "loop_closure, appearance: vocabulary tree of binary words (k-majority, TF-IDF).",
                   &c->vocabulary),
+      MakeSection("loop_acceptance",
+                  "loop_closure, acceptance: strict single-estimate tests, consistency with the odometry and between "
+                  "loops (PCM).",
+                  &c->loop_acceptance),
       MakeSection("optimisation", "optimisation: Ceres pose graph over the keyframes, robust loop edges.",
                   &c->optimisation),
       MakeSection("ba", "ba: keyframe bundle adjustment (poses and landmarks) after the pose graph.", &c->ba),

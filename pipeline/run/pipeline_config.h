@@ -48,6 +48,7 @@ struct PipelineConfig {
   IcpOptions icp;
   LoopClosureOptions loop_closure;
   VocabularyOptions vocabulary;
+  LoopAcceptanceOptions loop_acceptance;
   OptimiserOptions optimisation;
   BaOptions ba;
   ExportConfig exporting;

@@ -85,12 +85,16 @@ void StepTrainVocabulary(StageStep& s) {
   r.vocabulary = RunVocabulary(&s.ctx, {*r.features, *r.registration}, {s.config.loop_closure, s.config.vocabulary});
 }
 
-// loops.json: the keyframes, every candidate with its verdict, and the accepted loops.
+// loops.json: the keyframes, every candidate with its verdict (accepted by which rule, or rejected and
+// why), and the accepted loops.
 void StepCloseLoops(StageStep& s) {
   StageResults& r = s.results;
   const PipelineConfig& c = s.config;
-  r.loop_closure = LoopClosureStage(&s.ctx, {r.session, *r.features, *r.features_3d, *r.registration, *r.vocabulary},
-                                    {c.loop_closure, c.registration, c.matching, c.ransac, c.global, c.icp})
+  r.loop_closure = LoopClosureStage(&s.ctx,
+                                    {r.session, *r.features, *r.features_3d, *r.registration, *r.vocabulary,
+                                     &r.extra_loop_candidates},
+                                    {c.loop_closure, c.registration, c.matching, c.ransac, c.global, c.icp,
+                                     c.loop_acceptance})
                        .Run();
   nlohmann::json loops = nlohmann::json::array();
   for (const LoopRecord& l : r.loop_closure->loops) {

@@ -39,6 +39,9 @@ struct StageResults {
   std::unique_ptr<CloudStage> features_3d;
   std::optional<Odometry> registration;
   std::optional<KeyframeVocabulary> vocabulary;
+  // Loop candidates the detector did not propose, verified and judged with the detected ones: set by a
+  // stage of an extended table before loop_closure (tests inject wrong loops with real appearance).
+  std::vector<ExtraCandidate> extra_loop_candidates;
   std::optional<LoopClosureResult> loop_closure;
   std::optional<OptimisationResult> optimisation;
   std::optional<BaResult> ba;

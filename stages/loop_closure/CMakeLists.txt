@@ -5,6 +5,6 @@ recon_add_module(stage_loop_closure_core
   PRIVATE_DEPS fmt::fmt)
 
 recon_add_module(stage_loop_closure
-  SOURCES loop_closure_stage.cc
+  SOURCES loop_closure_stage.cc loop_closure_verdicts.cc loop_acceptance.cc loop_consistency.cc
   PUBLIC_DEPS stage_loop_closure_core stage_registration recon_stage
   PRIVATE_DEPS fmt::fmt)

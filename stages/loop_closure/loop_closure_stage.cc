@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <map>
+#include <stdexcept>
 
 #include "pipeline/core/error.h"
 #include "pipeline/core/fs.h"
@@ -46,10 +47,12 @@ void LoopClosureOptions::Check() const {
 }
 
 LoopClosureStage::LoopClosureStage(RunContext* ctx, const LoopClosureInputs& in, const LoopClosureConfig& config)
-    : ctx_(ctx), session_(&in.session), features_(&in.features), clouds_(&in.clouds),
+    : ctx_(ctx), session_(&in.session), features_(&in.features), clouds_(&in.clouds), registration_(&in.odometry),
       odometry_(&in.odometry.trajectory), keyframes_(&in.keyframes.keyframes), vocabulary_(&in.keyframes.vocabulary),
       options_(config.loop_closure), reg_options_(config.registration), match_(config.matching),
-      ransac_(config.ransac), global_(config.global), icp_(config.icp) {
+      ransac_(config.ransac), global_(config.global), icp_(config.icp), acceptance_(config.acceptance),
+      extra_(in.extra_candidates) {
+  acceptance_.Check();
   // Verification is stricter than odometry: a false loop bends the whole graph, a missed one costs little.
   ransac_.min_inliers = std::max(ransac_.min_inliers, options_.min_inliers);
   icp_.min_fitness = std::max(icp_.min_fitness, options_.min_fitness);
@@ -165,7 +168,7 @@ std::vector<LoopClosureStage::Candidate> LoopClosureStage::ListCandidates(const 
       add(m, "spatial");
     }
     std::vector<Candidate> list;
-    for (const auto& [m, src] : sources) list.push_back({q, m, src, Vocabulary::Score(bow[q], bow[m])});
+    for (const auto& [m, src] : sources) list.push_back({q, m, src, Vocabulary::Score(bow[q], bow[m]), std::nullopt});
     std::stable_sort(list.begin(), list.end(),
                      [](const Candidate& a, const Candidate& c) { return a.bow_score > c.bow_score; });
     if (list.size() > static_cast<size_t>(options_.max_candidates)) list.resize(options_.max_candidates);
@@ -174,15 +177,52 @@ std::vector<LoopClosureStage::Candidate> LoopClosureStage::ListCandidates(const 
   return out;
 }
 
+void LoopClosureStage::AddExtraCandidates(const std::vector<ExtraCandidate>& extra,
+                                          std::vector<Candidate>* candidates) const {
+  std::map<size_t, size_t> keyframe_of;  // session frame -> keyframe index
+  for (size_t k = 0; k < keyframes_->frames.size(); ++k) keyframe_of[keyframes_->frames[k]] = k;
+  const auto keyframe = [&](size_t frame) {
+    const auto it = keyframe_of.find(frame);
+    if (it == keyframe_of.end())
+      throw std::invalid_argument(fmt::format("extra loop candidate: frame {} is not a keyframe", frame));
+    return it->second;
+  };
+  for (const ExtraCandidate& x : extra) {
+    const size_t m = keyframe(x.match_frame), q = keyframe(x.query_frame);
+    if (m >= q) throw std::invalid_argument("extra loop candidate: match_frame must be the earlier keyframe");
+    if (x.view && (x.view->features == nullptr || x.view->clouds == nullptr))
+      throw std::invalid_argument("extra loop candidate: a view needs its feature stages");
+    // A candidate the detector listed already (same pair, own images) is the same verification.
+    bool merged = false;
+    for (Candidate& c : *candidates)
+      if (!x.view && !c.view && c.match == m && c.query == q) {
+        c.sources += "," + x.source;
+        merged = true;
+      }
+    if (!merged) candidates->push_back({q, m, x.source, 0.0, x.view});
+  }
+}
+
+CandidateView LoopClosureStage::LaterView(const Candidate& c) const {
+  if (c.view) return *c.view;
+  const size_t fj = keyframes_->frames[c.query];
+  return {features_, clouds_, fj, fmt::format("frame {}", fj)};
+}
+
 Edge LoopClosureStage::Verify(const Candidate& c, uint64_t seed) const {
   const size_t fi = keyframes_->frames[c.match], fj = keyframes_->frames[c.query];
-  const FrameFeatures a = features_->Get(fi), b = features_->Get(fj);
+  // The later keyframe's images are its own unless the candidate names others (ExtraCandidate).
+  const CandidateView view = LaterView(c);
+  const FeaturesStage& features_j = *view.features;
+  const CloudStage& clouds_j = *view.clouds;
+  const size_t vj = view.frame;
+  const FrameFeatures a = features_->Get(fi), b = features_j.Get(vj);
   // No prediction: a loop must stand on its own evidence (brute-force matching).
   Register2DResult r2 = Register2D(a, b, features_->intrinsics(), std::nullopt, false, match_, ransac_,
                                    reg_options_.refine, seed);
   Edge selected = r2.edge;
-  if (clouds_->Has(fi) && clouds_->Has(fj) && RegistrationStage::Uses3d(reg_options_)) {
-    const CloudFeatures ci = clouds_->Get(fi), cj = clouds_->Get(fj);
+  if (clouds_->Has(fi) && clouds_j.Has(vj) && RegistrationStage::Uses3d(reg_options_)) {
+    const CloudFeatures ci = clouds_->Get(fi), cj = clouds_j.Get(vj);
     std::optional<PosePrediction> init;
     if (r2.edge.ok) init = PosePrediction{r2.edge.T_i_j, "2d"};
     const Register3DResult r3 = Register3D(ci, cj, init, false, global_, icp_, seed ^ 0x9e3779b97f4a7c15ULL);
@@ -215,7 +255,8 @@ LoopClosureResult LoopClosureStage::Run() {
   result.keyframes = keyframes_->frames;
   if (!options_.enabled || keyframes_->frames.size() < 2 || !vocabulary_->has_value()) return result;
   const Vocabulary& vocabulary = **vocabulary_;
-  const std::vector<Candidate> candidates = ListCandidates(vocabulary);
+  std::vector<Candidate> candidates = ListCandidates(vocabulary);
+  if (extra_ != nullptr) AddExtraCandidates(*extra_, &candidates);
 
   ItemStageDef<Edge> def;
   def.stage = kName;
@@ -225,11 +266,18 @@ LoopClosureResult LoopClosureStage::Run() {
   const std::string camera = IntrinsicsKeyText(features_->intrinsics());
   for (const Candidate& c : candidates) {
     const size_t fi = keyframes_->frames[c.match], fj = keyframes_->frames[c.query];
+    // The key names the images verified: a candidate with another view of keyframe j has its own.
+    const CandidateView view = LaterView(c);
     KeyBuilder kb(kName, kVersion);
-    kb.Options(canonical).Value("camera", camera).Input("features_i", features_->key(fi)).Input("features_j", features_->key(fj));
-    if (clouds_->Has(fi) && clouds_->Has(fj)) kb.Input("cloud_i", clouds_->key(fi)).Input("cloud_j", clouds_->key(fj));
+    kb.Options(canonical).Value("camera", camera).Input("features_i", features_->key(fi));
+    kb.Input("features_j", view.features->key(view.frame));
+    if (clouds_->Has(fi) && view.clouds->Has(view.frame))
+      kb.Input("cloud_i", clouds_->key(fi)).Input("cloud_j", view.clouds->key(view.frame));
+    // The entry's edge names its keyframes: with another view, the images no longer say which they are.
+    if (c.view) kb.Value("keyframes", fmt::format("{}-{}", fi, fj));
     def.keys.push_back(MakeKey(kb));
-    def.labels.push_back(fmt::format("loop {}-{}", fi, fj));
+    def.labels.push_back(c.view ? fmt::format("loop {}-{} (view {})", fi, fj, c.view->label)
+                                : fmt::format("loop {}-{}", fi, fj));
     def.frames.push_back(fj);
   }
   def.compute = [&](size_t k) { return Verify(candidates[k], def.keys[k].digest.low); };
@@ -237,29 +285,11 @@ LoopClosureResult LoopClosureStage::Run() {
   def.load = [](const CacheEntry& e) { return EdgeFromJson(e.meta()); };
   ItemStage<Edge> items(ctx_, def);
   items.Run();
-
-  size_t verified = 0, drift_rejected = 0;
-  for (size_t k = 0; k < candidates.size(); ++k) {
-    const Candidate& c = candidates[k];
-    const Edge e = items.Get(k);
-    std::string verdict = e.ok ? "verified" : "rejected: " + e.reason;
-    bool accepted = e.ok;
-    if (e.ok) {
-      std::string why;
-      accepted = WithinDrift(c, e, &why);
-      verdict = accepted ? "verified; " + why : "rejected: " + why;
-      if (!accepted) ++drift_rejected;
-    }
-    result.candidates.push_back({{"i", e.i}, {"j", e.j}, {"sources", c.sources}, {"bow_score", c.bow_score},
-                           {"accepted", accepted}, {"verdict", verdict}, {"inliers", e.inliers}});
-    if (!accepted) continue;
-    ++verified;
-    result.loops.push_back({e, c.sources, c.bow_score});
-  }
-  StageStats& s = ctx_->Stats(kName);
-  std::lock_guard<std::mutex> lock(ctx_->stats_mutex());
-  s.summary = {{"keyframes", keyframes_->frames.size()}, {"candidates", candidates.size()}, {"loops", verified},
-               {"rejected_by_drift_bound", drift_rejected}, {"vocabulary_words", vocabulary.size()}};
+  std::vector<Edge> edges;
+  edges.reserve(candidates.size());
+  for (size_t k = 0; k < candidates.size(); ++k) edges.push_back(items.Get(k));
+  result = Decide(candidates, edges);
+  result.keyframes = keyframes_->frames;
   return result;
 }
 

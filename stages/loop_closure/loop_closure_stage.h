@@ -2,7 +2,9 @@
 // sources (a buffer of keyframes sampled over the whole session, bag-of-words retrieval, spatial
 // proximity under the current estimate), and geometric verification of each candidate with the
 // 2D + 3D registration under stricter gates. Candidates are cheap to list; their verifications are
-// independent, cached items computed in parallel.
+// independent, cached items computed in parallel. Which verified candidates become loops is decided
+// afterwards, over all of them (loop_acceptance.h, loop_consistency.h): it is cheap, depends on every
+// loop, and is not cached.
 #pragma once
 
 #include <optional>
@@ -15,6 +17,7 @@
 #include "stages/decode/session.h"
 #include "stages/features/cloud_stage.h"
 #include "stages/features/features_stage.h"
+#include "stages/loop_closure/loop_acceptance.h"
 #include "stages/loop_closure/vocabulary.h"
 #include "stages/registration/registration_stage.h"
 
@@ -86,15 +89,36 @@ struct KeyframeVocabulary {
 // own keyframes is one cached item keyed by their features.
 KeyframeVocabulary RunVocabulary(RunContext* ctx, const VocabularyInputs& in, const VocabularyConfig& config);
 
+// The images a candidate's later keyframe is verified with when they are not its own: a frame of
+// these feature stages (the session's, or another session's decoded in the same cache).
+struct CandidateView {
+  const FeaturesStage* features = nullptr;  // its ORB features (and their intrinsics)
+  const CloudStage* clouds = nullptr;       // its keyframe cloud, when the stage has one for the frame
+  size_t frame = 0;                         // frame index in those stages
+  std::string label;                        // for loops.json, e.g. "fr1/desk frame 3"
+};
+
+// A candidate the detector did not propose, verified, judged and reported as the detected ones are.
+// Tests inject wrong loops with real appearance through it: pairs of keyframes that do not see the same
+// place, or a keyframe paired with the images of another place (`view`).
+struct ExtraCandidate {
+  size_t match_frame = 0;             // the earlier keyframe (session frame index)
+  size_t query_frame = 0;             // the later keyframe (session frame index)
+  std::optional<CandidateView> view;  // the images verified for the later keyframe (default: its own)
+  std::string source = "extra";       // its "sources" in loops.json
+};
+
 struct LoopClosureInputs {
   const SessionInfo& session;
   const FeaturesStage& features;
   const CloudStage& clouds;
   const Odometry& odometry;
   const KeyframeVocabulary& keyframes;
+  const std::vector<ExtraCandidate>* extra_candidates = nullptr;  // verified after the detected ones
 };
 
-// Loop verification registers pairs as registration does, under stricter gates.
+// Loop verification registers pairs as registration does, under stricter gates; acceptance decides
+// over the verified candidates.
 struct LoopClosureConfig {
   LoopClosureOptions loop_closure;
   RegistrationOptions registration;
@@ -102,12 +126,13 @@ struct LoopClosureConfig {
   RansacOptions ransac;
   GlobalOptions global;
   IcpOptions icp;
+  LoopAcceptanceOptions acceptance;
 };
 
 // What loop closure produces.
 struct LoopClosureResult {
   std::vector<size_t> keyframes;               // session frame indices, in time order
-  std::vector<LoopRecord> loops;               // verified and within the drift bound
+  std::vector<LoopRecord> loops;               // accepted: verified, within the drift bound, consistent
   nlohmann::json candidates = nlohmann::json::array();  // every candidate with its verdict (loops.json)
 };
 
@@ -127,15 +152,25 @@ class LoopClosureStage {
     size_t match;    // of the earlier one
     std::string sources;
     double bow_score = 0;
+    std::optional<CandidateView> view;  // the later keyframe's images, when not its own
   };
   std::vector<Candidate> ListCandidates(const Vocabulary& vocabulary);
+  void AddExtraCandidates(const std::vector<ExtraCandidate>& extra, std::vector<Candidate>* candidates) const;
   Edge Verify(const Candidate& c, uint64_t seed) const;
   bool WithinDrift(const Candidate& c, const Edge& e, std::string* why) const;
+  // The images verified for a candidate's later keyframe: its view, else the keyframe's own.
+  CandidateView LaterView(const Candidate& c) const;
+  // The strict 3D test's expected RMSE for a candidate's clouds (ExpectedAlignedRmse).
+  double ExpectedRmse(const Candidate& c) const;
+  // The verdicts on the verified candidates (loop_closure_verdicts.cc): the single-candidate rules,
+  // the drift bound, then pairwise consistency among the loops left.
+  LoopClosureResult Decide(const std::vector<Candidate>& candidates, const std::vector<Edge>& edges) const;
 
   RunContext* ctx_;
   const SessionInfo* session_;
   const FeaturesStage* features_;
   const CloudStage* clouds_;
+  const Odometry* registration_;              // the odometry chain (step informations), for consistency
   const std::vector<StampedPose>* odometry_;  // per features frame
   const Keyframes* keyframes_;
   const std::optional<Vocabulary>* vocabulary_;
@@ -145,6 +180,8 @@ class LoopClosureStage {
   RansacOptions ransac_;
   GlobalOptions global_;
   IcpOptions icp_;
+  LoopAcceptanceOptions acceptance_;
+  const std::vector<ExtraCandidate>* extra_;
 };
 
 }  // namespace recon
