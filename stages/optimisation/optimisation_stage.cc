@@ -4,6 +4,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <algorithm>
 #include <map>
 #include <optional>
 
@@ -31,6 +32,12 @@ Eigen::Matrix<double, 6, 6> Covariance(const Information6& info) {
   return regular.ldlt().solve(Information6::Identity());
 }
 
+Eigen::Isometry3d ComposeChain(const std::vector<Eigen::Isometry3d>& chain) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  for (const Eigen::Isometry3d& s : chain) T = T * s;
+  return T;
+}
+
 }  // namespace
 
 Information6 ComposeInformation(const std::vector<Eigen::Isometry3d>& chain, const std::vector<Information6>& info) {
@@ -47,6 +54,63 @@ Information6 ComposeInformation(const std::vector<Eigen::Isometry3d>& chain, con
   return 0.5 * (out + out.transpose());
 }
 
+namespace {
+SpanEdge ComposeSpan(const Odometry& odometry, const std::map<int, size_t>& position,
+                     const std::map<int, const Edge*>& ending, int a, int b);
+}  // namespace
+
+std::vector<SpanEdge> ComposeSpans(const Odometry& odometry, const std::vector<size_t>& keyframes) {
+  std::map<int, size_t> position;  // session frame -> index into the trajectory
+  for (size_t k = 0; k < odometry.frames.size(); ++k) position[static_cast<int>(odometry.frames[k])] = k;
+  std::map<int, const Edge*> ending;  // the chain edge ending at each frame
+  for (const Edge& e : odometry.chain) ending[e.j] = &e;
+  std::vector<SpanEdge> spans;
+  for (size_t n = 1; n < keyframes.size(); ++n)
+    spans.push_back(ComposeSpan(odometry, position, ending, static_cast<int>(keyframes[n - 1]),
+                                static_cast<int>(keyframes[n])));
+  return spans;
+}
+
+namespace {
+SpanEdge ComposeSpan(const Odometry& odometry, const std::map<int, size_t>& position,
+                     const std::map<int, const Edge*>& ending, int a, int b) {
+  const auto pose = [&](int f) { return odometry.trajectory[position.at(f)].world_from_cam; };
+  // Each edge's relative pose is taken from the trajectory (built from the edges), so that the
+  // composition equals the trajectory exactly.
+  const auto step = [&](int i, int j) { return pose(i).inverse() * pose(j); };
+  std::vector<Eigen::Isometry3d> steps;  // from b back to a, reversed below
+  std::vector<Information6> infos;
+  SpanEdge out;
+  int f = b;
+  while (f > a) {
+    const Edge& e = *ending.at(f);
+    out.broken = out.broken || e.type == "broken";
+    if (e.i >= a) {
+      steps.push_back(step(e.i, e.j));
+      infos.push_back(e.information);
+    } else {
+      // A step-over (i, j) across keyframe a: the span starts with T_a_j = T_i_a^-1 T_i_j. Perturbing
+      // T_i_a on the right by d moves T_a_i = T_i_a^-1 on the right by -Ad(T_i_a) d, so T_a_i's
+      // covariance is Ad(T_i_a) Sigma_i_a Ad(T_i_a)^T; then the two compose as any chain.
+      const Edge& before = *ending.at(a);
+      const Eigen::Isometry3d T_i_a = step(e.i, a);
+      const Eigen::Matrix<double, 6, 6> A = Adjoint(T_i_a);
+      const Eigen::Matrix<double, 6, 6> sigma = A * Covariance(before.information) * A.transpose();
+      const Information6 info_a_i = (0.5 * (sigma + sigma.transpose())).ldlt().solve(Information6::Identity());
+      steps.push_back(ComposeChain({T_i_a.inverse(), step(e.i, e.j)}));
+      infos.push_back(ComposeInformation({T_i_a.inverse(), step(e.i, e.j)}, {info_a_i, e.information}));
+      out.broken = out.broken || before.type == "broken";
+    }
+    f = e.i;
+  }
+  std::reverse(steps.begin(), steps.end());
+  std::reverse(infos.begin(), infos.end());
+  out.T_a_b = step(a, b);
+  out.information = ComposeInformation(steps, infos);
+  return out;
+}
+}  // namespace
+
 OptimisationStage::OptimisationStage(RunContext* ctx, const OptimisationInputs& in, const OptimiserOptions& options)
     : ctx_(ctx), session_(&in.session), registration_(&in.odometry), loops_(&in.loops), options_(options) {}
 
@@ -61,32 +125,19 @@ void OptimisationStage::BuildGraph() {
     initial_.nodes.push_back({static_cast<int>(f), odometry_[k].t, odometry_[k].world_from_cam, false});
   }
   // Odometry between consecutive keyframes: the chain edges ending in (a, b].
-  const auto& chain = registration_->chain;
   const auto& imu_steps = registration_->imu_steps;
   const bool imu_factors = options_.imu_factors && !imu_steps.empty();
-  size_t c = 0;
+  const std::vector<SpanEdge> spans = ComposeSpans(*registration_, kfs);
   for (size_t n = 1; n < kfs.size(); ++n) {
     const int a = static_cast<int>(kfs[n - 1]), b = static_cast<int>(kfs[n]);
-    std::vector<Eigen::Isometry3d> steps;
-    std::vector<Information6> infos;
-    bool broken = false;
-    while (c < chain.size() && chain[c].j <= b) {
-      if (chain[c].j > a) {
-        // Each chain step as the relative pose between consecutive trajectory frames, so that the
-        // composition equals the trajectory exactly.
-        const size_t to = position.at(chain[c].j);
-        steps.push_back(odometry_[to - 1].world_from_cam.inverse() * odometry_[to].world_from_cam);
-        infos.push_back(chain[c].information);
-        broken = broken || chain[c].type == "broken";
-      }
-      ++c;
-    }
+    const SpanEdge& span = spans[n - 1];
+    const bool broken = span.broken;
     PoseGraphEdge e;
     e.i = a;
     e.j = b;
     e.type = broken ? "broken" : "odometry";
-    e.T_i_j = odometry_[position.at(a)].world_from_cam.inverse() * odometry_[position.at(b)].world_from_cam;
-    e.information = ComposeInformation(steps, infos);
+    e.T_i_j = span.T_a_b;
+    e.information = span.information;
     initial_.edges.push_back(e);
     // The IMU's own estimate of the span, from its per-step preintegrations (a broken span is already
     // bridged by the IMU, so it gets none).

@@ -61,4 +61,16 @@ class OptimisationStage {
 // moves edge k's right perturbation to the end of the chain (edge.h's convention).
 Information6 ComposeInformation(const std::vector<Eigen::Isometry3d>& chain, const std::vector<Information6>& info);
 
+// The odometry between each two consecutive keyframes a < b (session frames, in time order): the chain's
+// edges from b back to a,
+// composed with their informations. A step-over edge (k-2, k) is the measurement of that span, so the
+// frame it skipped is not on the path; when it skips keyframe a itself, the span starts with
+// T_a_k = T_{k-2,a}^-1 T_{k-2,k} and the covariances of both. `broken` when any edge used is.
+struct SpanEdge {
+  Eigen::Isometry3d T_a_b = Eigen::Isometry3d::Identity();
+  Information6 information = Information6::Zero();
+  bool broken = false;
+};
+std::vector<SpanEdge> ComposeSpans(const Odometry& odometry, const std::vector<size_t>& keyframes);
+
 }  // namespace recon
