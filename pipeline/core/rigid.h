@@ -21,6 +21,16 @@ inline double RotationDeg(const Eigen::Matrix3d& R) { return Eigen::AngleAxisd(R
 inline double RotationDeg(const Eigen::Isometry3d& T) { return RotationDeg(Eigen::Matrix3d(T.linear())); }
 inline double TranslationM(const Eigen::Isometry3d& T) { return T.translation().norm(); }
 
+// The adjoint of T for tangents ordered (rho, phi), translation first: Exp(Ad(T) d) = T Exp(d) T^-1.
+inline Eigen::Matrix<double, 6, 6> AdjointSE3(const Eigen::Isometry3d& T) {
+  Eigen::Matrix<double, 6, 6> A = Eigen::Matrix<double, 6, 6>::Zero();
+  const Eigen::Matrix3d R = T.linear();
+  A.topLeftCorner<3, 3>() = R;
+  A.topRightCorner<3, 3>() = Skew(T.translation()) * R;
+  A.bottomRightCorner<3, 3>() = R;
+  return A;
+}
+
 // The exponential map of SE(3) for a tangent (rho, phi) (translation part first, edge.h's order):
 // R = Exp_SO3(phi), t = V(phi) rho with V = I + (1 - cos a) / a^2 [phi]x + (a - sin a) / a^3 [phi]x^2,
 // a = |phi| (series near a = 0). Exp(Log(T)) = T for rotations below pi.

@@ -11,16 +11,6 @@
 namespace recon {
 namespace {
 
-// Adjoint of T for tangents ordered (rho, phi): Exp(Ad(T) d) = T Exp(d) T^-1.
-Covariance6 AdjointOf(const Eigen::Isometry3d& T) {
-  Covariance6 A = Covariance6::Zero();
-  const Eigen::Matrix3d R = T.linear();
-  A.topLeftCorner<3, 3>() = R;
-  A.topRightCorner<3, 3>() = Skew(T.translation()) * R;
-  A.bottomRightCorner<3, 3>() = R;
-  return A;
-}
-
 // The covariance of an information matrix; a direction it does not see gets a huge but finite
 // variance (as the optimiser's composition does).
 Covariance6 CovarianceOfInformation(const Information6& info) {
@@ -58,7 +48,7 @@ OdometryCovariance::OdometryCovariance(std::vector<Eigen::Isometry3d> poses,
   while (leaves_ < poses_.size()) leaves_ *= 2;
   tree_.assign(2 * leaves_, Covariance6::Zero());
   for (size_t k = 1; k < poses_.size(); ++k) {
-    const Covariance6 A = AdjointOf(poses_[k]);
+    const Covariance6 A = AdjointSE3(poses_[k]);
     tree_[leaves_ + k] = A * CovarianceOfInformation(step_information[k]) * A.transpose();
   }
   for (size_t n = leaves_; n-- > 1;) tree_[n] = tree_[2 * n] + tree_[2 * n + 1];
@@ -79,7 +69,7 @@ Covariance6 OdometryCovariance::WorldSum(size_t from, size_t to) const {
 
 Covariance6 OdometryCovariance::RelativeCovariance(size_t from, size_t to) const {
   // P_from^-1 Exp(w) P_to = P_from^-1 P_to Exp(Ad(P_to^-1) w) for the steps between them.
-  const Covariance6 A = AdjointOf(poses_[to].inverse());
+  const Covariance6 A = AdjointSE3(poses_[to].inverse());
   return A * WorldSum(from, to) * A.transpose();
 }
 
@@ -98,15 +88,15 @@ CycleCheck CheckCycle(const LoopMeasurement& x, const LoopMeasurement& y, const 
   // Each factor's right (or, for the poses, world-frame left) perturbation moves E on the right by
   // the adjoint of the inverse of what stands to its right: X Exp(u) Y = X Y Exp(Ad(Y^-1) u).
   Covariance6 sigma = Covariance6::Zero();
-  const Covariance6 J_ab = AdjointOf(tail_b.inverse());
+  const Covariance6 J_ab = AdjointSE3(tail_b.inverse());
   sigma += J_ab * CovarianceOfInformation(x.information) * J_ab.transpose();
   // (Z_cd Exp(u))^-1 = Exp(-u) Z_cd^-1: inserted to the left of Z_cd^-1, sign irrelevant here.
-  const Covariance6 J_cd = AdjointOf(tail_cd.inverse());
+  const Covariance6 J_cd = AdjointSE3(tail_cd.inverse());
   sigma += J_cd * CovarianceOfInformation(y.information) * J_cd.transpose();
   // Odometry step k moves the poses at positions >= k by Exp(w_k) on the left: through P_b^-1 P_d by
   // ([d >= k] - [b >= k]) Ad(tail_d^-1) w_k, through P_c^-1 P_a by ([a >= k] - [c >= k]) Ad(P_a^-1) w_k.
   // The coefficients are constant between consecutive node positions.
-  const Covariance6 G1 = AdjointOf(tail_d.inverse()), G2 = AdjointOf(Pa.inverse());
+  const Covariance6 G1 = AdjointSE3(tail_d.inverse()), G2 = AdjointSE3(Pa.inverse());
   std::vector<size_t> cuts = {a, b, c, d};
   std::sort(cuts.begin(), cuts.end());
   for (size_t n = 0; n + 1 < cuts.size(); ++n) {
@@ -130,7 +120,7 @@ CycleCheck CheckAgainstOdometry(const LoopMeasurement& x, const OdometryCovarian
   out.error = LogOf(E);
   // (Z Exp(u))^-1 = Exp(-u) Z^-1 moves E by Ad(E^-1) u; the steps in (a, b] move P_b by Exp(w) on
   // the left, E by Ad(P_b^-1) w; earlier steps move both poses alike.
-  const Covariance6 J_z = AdjointOf(E.inverse()), J_o = AdjointOf(odometry.pose(x.b).inverse());
+  const Covariance6 J_z = AdjointSE3(E.inverse()), J_o = AdjointSE3(odometry.pose(x.b).inverse());
   const Covariance6 sigma = J_z * CovarianceOfInformation(x.information) * J_z.transpose() +
                             J_o * odometry.WorldSum(x.a, x.b) * J_o.transpose();
   out.mahalanobis2 = Mahalanobis2(out.error, sigma);

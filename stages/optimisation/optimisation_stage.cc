@@ -16,16 +16,6 @@
 namespace recon {
 namespace {
 
-// Adjoint of T for tangents ordered (rho, phi): Exp(Ad(T) d) = T Exp(d) T^-1.
-Eigen::Matrix<double, 6, 6> Adjoint(const Eigen::Isometry3d& T) {
-  Eigen::Matrix<double, 6, 6> A = Eigen::Matrix<double, 6, 6>::Zero();
-  const Eigen::Matrix3d R = T.linear();
-  A.topLeftCorner<3, 3>() = R;
-  A.topRightCorner<3, 3>() = Skew(T.translation()) * R;
-  A.bottomRightCorner<3, 3>() = R;
-  return A;
-}
-
 Eigen::Matrix<double, 6, 6> Covariance(const Information6& info) {
   // A weakly observed direction (information ~0) becomes a large but finite variance.
   const Information6 regular = info + 1e-9 * Information6::Identity();
@@ -45,7 +35,7 @@ Information6 ComposeInformation(const std::vector<Eigen::Isometry3d>& chain, con
   Eigen::Matrix<double, 6, 6> sigma = Eigen::Matrix<double, 6, 6>::Zero();
   Eigen::Isometry3d after = Eigen::Isometry3d::Identity();  // T_{k+1} ... T_n
   for (size_t k = chain.size(); k-- > 0;) {
-    const Eigen::Matrix<double, 6, 6> A = Adjoint(after.inverse());
+    const Eigen::Matrix<double, 6, 6> A = AdjointSE3(after.inverse());
     sigma += A * Covariance(info[k]) * A.transpose();
     after = chain[k] * after;
   }
@@ -94,7 +84,7 @@ SpanEdge ComposeSpan(const Odometry& odometry, const std::map<int, size_t>& posi
       // covariance is Ad(T_i_a) Sigma_i_a Ad(T_i_a)^T; then the two compose as any chain.
       const Edge& before = *ending.at(a);
       const Eigen::Isometry3d T_i_a = step(e.i, a);
-      const Eigen::Matrix<double, 6, 6> A = Adjoint(T_i_a);
+      const Eigen::Matrix<double, 6, 6> A = AdjointSE3(T_i_a);
       const Eigen::Matrix<double, 6, 6> sigma = A * Covariance(before.information) * A.transpose();
       const Information6 info_a_i = (0.5 * (sigma + sigma.transpose())).ldlt().solve(Information6::Identity());
       steps.push_back(ComposeChain({T_i_a.inverse(), step(e.i, e.j)}));

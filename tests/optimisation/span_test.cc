@@ -37,7 +37,6 @@ Fixture Make() {
   std::mt19937 rng(7);
   Fixture f;
   const std::vector<std::pair<int, int>> ends = {{0, 1}, {1, 2}, {1, 3}, {3, 4}};
-  Eigen::Isometry3d world = Eigen::Isometry3d::Identity();
   std::vector<Eigen::Isometry3d> poses(5, Eigen::Isometry3d::Identity());
   for (const auto& [i, j] : ends) {
     Edge e;
