@@ -116,10 +116,12 @@ struct DepthDiff {
   }
 };
 
+// Depth as the entry holds it: an RCDZ blob, or (entries of stage version 1) an uncompressed EXR.
 bool LoadDepth(const std::optional<CacheEntry>& e, cv::Mat* depth) {
-  if (!e || !e->Has("depth.exr")) return false;
+  if (!e) return false;
   std::string error;
-  return DecodeDepthExr(e->File("depth.exr"), depth, &error);
+  if (e->Has("depth.rcdz")) return DecodeDepthBlob(e->File("depth.rcdz"), depth, &error);
+  return e->Has("depth.exr") && DecodeDepthExr(e->File("depth.exr"), depth, &error);
 }
 
 // A per-item count (keypoints, points) read from sampled cache entries of both runs.

@@ -5,6 +5,7 @@
 #include <zstd.h>
 
 #include <algorithm>
+#include <cmath>
 #include <csetjmp>
 #include <cstring>
 
@@ -86,8 +87,7 @@ cv::Mat DecodePng(std::string_view bytes) {
   PngLayout layout;
   cv::Mat out;
   if (PngReadHeader(png, info, &src, &layout) && (layout.bit_depth == 8 || layout.bit_depth == 16) &&
-      layout.channels >= 1 && layout.channels <= 4 && layout.width > 0 && layout.height > 0 &&
-      layout.width < (1u << 15) && layout.height < (1u << 15)) {
+      layout.channels >= 1 && layout.channels <= 4 && ImageSizeAllowed(layout.width, layout.height)) {
     out.create(static_cast<int>(layout.height), static_cast<int>(layout.width),
                CV_MAKETYPE(layout.bit_depth == 16 ? CV_16U : CV_8U, layout.channels));
     std::vector<png_bytep> rows(layout.height);
@@ -105,8 +105,8 @@ cv::Mat DecodeJpeg(std::string_view bytes) {
   const auto size = static_cast<unsigned long>(bytes.size());
   int width = 0, height = 0, subsampling = 0, colour_space = 0;
   cv::Mat out;
-  if (tjDecompressHeader3(tj, data, size, &width, &height, &subsampling, &colour_space) == 0 && width > 0 &&
-      height > 0) {
+  if (tjDecompressHeader3(tj, data, size, &width, &height, &subsampling, &colour_space) == 0 &&
+      ImageSizeAllowed(width, height)) {
     // Grey JPEGs stay one channel, as with IMREAD_UNCHANGED; default (accurate) IDCT and upsampling.
     const bool grey = colour_space == TJCS_GRAY;
     out.create(height, width, grey ? CV_8UC1 : CV_8UC3);
@@ -177,7 +177,12 @@ std::string EncodePng(const cv::Mat& image, int level) {
 namespace {
 
 constexpr char kBlobMagic[4] = {'R', 'C', 'I', 'M'};
-constexpr uint32_t kBlobVersion = 1;
+// Version 1: the pixels as they are. Version 2 (8-bit, 3 channels): predicted planes (below).
+constexpr uint32_t kBlobVersionRaw = 1;
+constexpr uint32_t kBlobVersionPredicted = 2;
+// Caps what a blob header may ask for before anything is allocated: 2^28 bytes of pixels (16k x 16k
+// grey), far above any camera; bytes that claim more are not ours.
+constexpr uint64_t kMaxBlobPixelsBytes = uint64_t{1} << 28;
 
 struct BlobHeader {
   char magic[4];
@@ -186,6 +191,95 @@ struct BlobHeader {
   uint64_t raw_size;
 };
 
+std::string Compress(const void* data, size_t size, size_t header_size) {
+  std::string out(header_size + ZSTD_compressBound(size), '\0');
+  const size_t n = ZSTD_compress(out.data() + header_size, out.size() - header_size, data, size, 1);
+  if (ZSTD_isError(n)) throw IoError(std::string("zstd compression failed: ") + ZSTD_getErrorName(n));
+  out.resize(header_size + n);
+  return out;
+}
+
+// True when `compressed` is one zstd frame that records exactly `size` bytes of content: checked
+// before the caller allocates for a header's claim, so a few damaged bytes cannot ask for gigabytes.
+bool FrameHoldsExactly(std::string_view compressed, uint64_t size) {
+  return ZSTD_getFrameContentSize(compressed.data(), compressed.size()) == size;
+}
+
+bool Decompress(std::string_view compressed, void* out, size_t size) {
+  if (!FrameHoldsExactly(compressed, size)) return false;
+  const size_t n = ZSTD_decompress(out, size, compressed.data(), compressed.size());
+  return !ZSTD_isError(n) && n == size;
+}
+
+// The neighbour prediction of PNG's "Average" filter, on the value left of and above a pixel (one of
+// them at the image's first row or column, 0 at its first pixel). Prediction errors of a natural
+// image cluster around 0, which zstd's entropy stage codes in about half the bits of the pixels.
+inline uint8_t Predict(const uint8_t* row, const uint8_t* up, int x) {
+  if (up == nullptr) return x > 0 ? row[x - 1] : 0;
+  if (x == 0) return up[0];
+  return static_cast<uint8_t>((row[x - 1] + up[x]) >> 1);
+}
+
+// 8-bit BGR images as three planes: G, (B - G) mod 256 and (R - G) mod 256 (the colour differences
+// vary less than the channels, as in lossless JPEG-LS's colour transform), each plane replaced by
+// its Average-prediction errors (mod 256). Exactly invertible; half zstd's size on raw camera images.
+std::string PredictedPlanes(const cv::Mat& m) {
+  const int rows = m.rows, cols = m.cols;
+  const size_t n = static_cast<size_t>(rows) * static_cast<size_t>(cols);
+  std::vector<uint8_t> planes(3 * n), err(3 * n);
+  uint8_t* g = planes.data();
+  uint8_t* db = g + n;
+  uint8_t* dr = db + n;
+  for (int y = 0; y < rows; ++y) {
+    const uint8_t* p = m.ptr<uint8_t>(y);
+    const size_t o = static_cast<size_t>(y) * static_cast<size_t>(cols);
+    for (int x = 0; x < cols; ++x) {
+      g[o + x] = p[3 * x + 1];
+      db[o + x] = static_cast<uint8_t>(p[3 * x] - p[3 * x + 1]);
+      dr[o + x] = static_cast<uint8_t>(p[3 * x + 2] - p[3 * x + 1]);
+    }
+  }
+  for (int c = 0; c < 3; ++c) {
+    const uint8_t* plane = planes.data() + static_cast<size_t>(c) * n;
+    uint8_t* e = err.data() + static_cast<size_t>(c) * n;
+    for (int y = 0; y < rows; ++y) {
+      const uint8_t* row = plane + static_cast<size_t>(y) * static_cast<size_t>(cols);
+      const uint8_t* up = y > 0 ? row - cols : nullptr;
+      uint8_t* out = e + static_cast<size_t>(y) * static_cast<size_t>(cols);
+      for (int x = 0; x < cols; ++x) out[x] = static_cast<uint8_t>(row[x] - Predict(row, up, x));
+    }
+  }
+  return std::string(reinterpret_cast<const char*>(err.data()), err.size());
+}
+
+void UnpredictPlanes(const uint8_t* err, cv::Mat* m) {
+  const int rows = m->rows, cols = m->cols;
+  const size_t n = static_cast<size_t>(rows) * static_cast<size_t>(cols);
+  std::vector<uint8_t> planes(3 * n);
+  for (int c = 0; c < 3; ++c) {
+    uint8_t* plane = planes.data() + static_cast<size_t>(c) * n;
+    const uint8_t* e = err + static_cast<size_t>(c) * n;
+    for (int y = 0; y < rows; ++y) {
+      uint8_t* row = plane + static_cast<size_t>(y) * static_cast<size_t>(cols);
+      const uint8_t* up = y > 0 ? row - cols : nullptr;
+      const uint8_t* in = e + static_cast<size_t>(y) * static_cast<size_t>(cols);
+      for (int x = 0; x < cols; ++x) row[x] = static_cast<uint8_t>(in[x] + Predict(row, up, x));
+    }
+  }
+  const uint8_t* g = planes.data();
+  const uint8_t* db = g + n;
+  const uint8_t* dr = db + n;
+  for (int y = 0; y < rows; ++y) {
+    uint8_t* p = m->ptr<uint8_t>(y);
+    const size_t o = static_cast<size_t>(y) * static_cast<size_t>(cols);
+    for (int x = 0; x < cols; ++x) {
+      p[3 * x] = static_cast<uint8_t>(db[o + x] + g[o + x]);
+      p[3 * x + 1] = g[o + x];
+      p[3 * x + 2] = static_cast<uint8_t>(dr[o + x] + g[o + x]);
+    }
+  }
+}
+
 }  // namespace
 
 std::string EncodeImageBlob(const cv::Mat& image) {
@@ -193,16 +287,20 @@ std::string EncodeImageBlob(const cv::Mat& image) {
   const size_t raw = m.total() * m.elemSize();
   BlobHeader h{};
   std::memcpy(h.magic, kBlobMagic, 4);
-  h.version = kBlobVersion;
   h.rows = m.rows;
   h.cols = m.cols;
   h.type = m.type();
   h.raw_size = raw;
-  std::string out(sizeof(h) + ZSTD_compressBound(raw), '\0');
+  std::string out;
+  if (m.type() == CV_8UC3) {
+    h.version = kBlobVersionPredicted;
+    const std::string planes = PredictedPlanes(m);
+    out = Compress(planes.data(), planes.size(), sizeof(h));
+  } else {
+    h.version = kBlobVersionRaw;
+    out = Compress(m.data, raw, sizeof(h));
+  }
   std::memcpy(out.data(), &h, sizeof(h));
-  const size_t n = ZSTD_compress(out.data() + sizeof(h), out.size() - sizeof(h), m.data, raw, 1);
-  if (ZSTD_isError(n)) throw IoError(std::string("zstd compression failed: ") + ZSTD_getErrorName(n));
-  out.resize(sizeof(h) + n);
   return out;
 }
 
@@ -210,7 +308,18 @@ cv::Mat DecodeImageBlob(std::string_view bytes) {
   BlobHeader h;
   if (bytes.size() < sizeof(h)) return {};
   std::memcpy(&h, bytes.data(), sizeof(h));
-  if (std::memcmp(h.magic, kBlobMagic, 4) != 0 || h.version != kBlobVersion || h.rows < 0 || h.cols < 0) return {};
+  if (std::memcmp(h.magic, kBlobMagic, 4) != 0 || h.rows < 0 || h.cols < 0 || h.raw_size > kMaxBlobPixelsBytes)
+    return {};
+  const bool predicted = h.version == kBlobVersionPredicted;
+  if (!predicted && h.version != kBlobVersionRaw) return {};
+  if (predicted && h.type != CV_8UC3) return {};
+  // Only what EncodeImageBlob writes: a valid OpenCV type of 1 to 4 channels, a size the decoders
+  // accept, raw_size that size exactly and recorded by the zstd frame too, all before allocating.
+  if (CV_MAT_TYPE(h.type) != h.type || CV_MAT_CN(h.type) > 4) return {};
+  const uint64_t pixels = static_cast<uint64_t>(h.rows) * static_cast<uint64_t>(h.cols);
+  if (pixels > 0 && !ImageSizeAllowed(h.cols, h.rows)) return {};
+  if (pixels * CV_ELEM_SIZE(h.type) != h.raw_size) return {};
+  if (!FrameHoldsExactly(bytes.substr(sizeof(h)), h.raw_size)) return {};
   cv::Mat m;
   try {
     m.create(h.rows, h.cols, h.type);
@@ -218,9 +327,163 @@ cv::Mat DecodeImageBlob(std::string_view bytes) {
     return {};
   }
   if (m.total() * m.elemSize() != h.raw_size) return {};
-  const size_t n = ZSTD_decompress(m.data, h.raw_size, bytes.data() + sizeof(h), bytes.size() - sizeof(h));
-  if (ZSTD_isError(n) || n != h.raw_size) return {};
+  const std::string_view compressed = bytes.substr(sizeof(h));
+  if (predicted) {
+    std::vector<uint8_t> err(h.raw_size);
+    if (!Decompress(compressed, err.data(), err.size())) return {};
+    UnpredictPlanes(err.data(), &m);
+  } else if (!Decompress(compressed, m.data, h.raw_size)) {
+    return {};
+  }
   return m;
+}
+
+namespace {
+
+constexpr char kDepthMagic[4] = {'R', 'C', 'D', 'Z'};
+constexpr uint32_t kDepthVersion = 1;
+enum DepthMode : uint32_t { kQuantised = 0, kFloatPlanes = 1 };
+
+struct DepthHeader {
+  char magic[4];
+  uint32_t version;
+  int32_t rows, cols;
+  uint32_t mode;
+  float step;           // metres per sensor unit (kQuantised)
+  uint32_t exceptions;  // pixels stored as they are (kQuantised)
+  uint32_t reserved;
+  uint64_t payload_size;  // bytes before compression
+};
+
+struct DepthException {
+  uint32_t index;
+  uint32_t bits;
+};
+
+uint32_t BitsOf(float v) {
+  uint32_t b;
+  std::memcpy(&b, &v, 4);
+  return b;
+}
+
+}  // namespace
+
+float DepthStep(double units_per_metre) { return static_cast<float>(1.0 / units_per_metre); }
+
+std::string EncodeDepthBlob(const cv::Mat& depth, double units_per_metre) {
+  if (depth.type() != CV_32FC1) throw IoError("EncodeDepthBlob: expected a CV_32FC1 image");
+  const size_t n = depth.total();
+  DepthHeader h{};
+  std::memcpy(h.magic, kDepthMagic, 4);
+  h.version = kDepthVersion;
+  h.rows = depth.rows;
+  h.cols = depth.cols;
+  // Sensor units: each pixel as the integer k of d = float(k) * step, which is how decoding a 16-bit
+  // depth PNG makes it (and every depth the filter keeps is one of those). Pixels that are not such
+  // a value (NaN, negative, interpolated) are listed with their bits, so the blob is always exact.
+  std::vector<uint16_t> units;
+  std::vector<DepthException> exceptions;
+  const bool quantise = units_per_metre > 0 && std::isfinite(units_per_metre);
+  if (quantise) {
+    const float step = DepthStep(units_per_metre);
+    units.resize(n);
+    for (int y = 0; y < depth.rows; ++y) {
+      const float* row = depth.ptr<float>(y);
+      uint16_t* out = units.data() + static_cast<size_t>(y) * static_cast<size_t>(depth.cols);
+      for (int x = 0; x < depth.cols; ++x) {
+        const float d = row[x];
+        const float k = std::nearbyint(d / step);
+        // Rebuilt from the integer itself, so that -0 or NaN never pass as a unit count.
+        const uint16_t unit = k >= 0 && k <= 65535 ? static_cast<uint16_t>(k) : 0;
+        if (BitsOf(static_cast<float>(unit) * step) == BitsOf(d)) {
+          out[x] = unit;
+        } else {
+          out[x] = 0;
+          exceptions.push_back({static_cast<uint32_t>(y) * static_cast<uint32_t>(depth.cols) + static_cast<uint32_t>(x),
+                                BitsOf(d)});
+        }
+      }
+    }
+    h.step = step;
+  }
+  std::string payload;
+  if (quantise && exceptions.size() <= n / 8) {
+    h.mode = kQuantised;
+    h.exceptions = static_cast<uint32_t>(exceptions.size());
+    payload.resize(n * sizeof(uint16_t) + exceptions.size() * sizeof(DepthException));
+    std::memcpy(payload.data(), units.data(), n * sizeof(uint16_t));
+    if (!exceptions.empty())
+      std::memcpy(payload.data() + n * sizeof(uint16_t), exceptions.data(), exceptions.size() * sizeof(DepthException));
+  } else {
+    // Anything else (metric float depth from an EXR, undistorted by interpolation): the four bytes
+    // of each float in four planes, whose high bytes (sign, exponent) repeat and compress well.
+    h.mode = kFloatPlanes;
+    h.step = 0;
+    payload.resize(n * 4);
+    for (int y = 0; y < depth.rows; ++y) {
+      const float* row = depth.ptr<float>(y);
+      for (int x = 0; x < depth.cols; ++x) {
+        const size_t i = static_cast<size_t>(y) * static_cast<size_t>(depth.cols) + static_cast<size_t>(x);
+        const uint32_t b = BitsOf(row[x]);
+        for (int j = 0; j < 4; ++j) payload[static_cast<size_t>(j) * n + i] = static_cast<char>((b >> (8 * j)) & 0xff);
+      }
+    }
+  }
+  h.payload_size = payload.size();
+  std::string out = Compress(payload.data(), payload.size(), sizeof(h));
+  std::memcpy(out.data(), &h, sizeof(h));
+  return out;
+}
+
+bool DecodeDepthBlob(std::string_view bytes, cv::Mat* depth, std::string* error) {
+  auto fail = [&](const std::string& why) {
+    if (error != nullptr) *error = why;
+    return false;
+  };
+  DepthHeader h;
+  if (bytes.size() < sizeof(h)) return fail("too short for a depth blob header");
+  std::memcpy(&h, bytes.data(), sizeof(h));
+  if (std::memcmp(h.magic, kDepthMagic, 4) != 0) return fail("not a depth blob (bad magic)");
+  if (h.version != kDepthVersion) return fail("depth blob version " + std::to_string(h.version) + " is unknown");
+  if (h.rows < 0 || h.cols < 0) return fail("negative image size");
+  const uint64_t n = static_cast<uint64_t>(h.rows) * static_cast<uint64_t>(h.cols);
+  if (n > 0 && !ImageSizeAllowed(h.cols, h.rows)) return fail("image size out of range");
+  uint64_t expected = 0;
+  if (h.mode == kQuantised) {
+    if (h.exceptions > n) return fail("more exceptions than pixels");
+    if (!(h.step > 0) || !std::isfinite(h.step)) return fail("bad depth step");
+    expected = n * sizeof(uint16_t) + uint64_t{h.exceptions} * sizeof(DepthException);
+  } else if (h.mode == kFloatPlanes) {
+    expected = n * 4;
+  } else {
+    return fail("unknown depth blob mode " + std::to_string(h.mode));
+  }
+  if (h.payload_size != expected) return fail("payload size does not match the image size");
+  if (!FrameHoldsExactly(bytes.substr(sizeof(h)), expected)) return fail("compressed pixels are damaged or truncated");
+  std::vector<char> payload(expected);
+  if (!Decompress(bytes.substr(sizeof(h)), payload.data(), payload.size()))
+    return fail("compressed pixels are damaged or truncated");
+  cv::Mat out(h.rows, h.cols, CV_32FC1);
+  if (h.mode == kQuantised) {
+    const auto* units = reinterpret_cast<const uint16_t*>(payload.data());
+    float* d = out.ptr<float>(0);
+    for (uint64_t i = 0; i < n; ++i) d[i] = static_cast<float>(units[i]) * h.step;
+    for (uint32_t j = 0; j < h.exceptions; ++j) {
+      DepthException e;
+      std::memcpy(&e, payload.data() + n * sizeof(uint16_t) + j * sizeof(DepthException), sizeof(e));
+      if (e.index >= n) return fail("exception pixel out of the image");
+      std::memcpy(d + e.index, &e.bits, 4);
+    }
+  } else {
+    float* d = out.ptr<float>(0);
+    for (uint64_t i = 0; i < n; ++i) {
+      uint32_t b = 0;
+      for (int j = 0; j < 4; ++j) b |= static_cast<uint32_t>(static_cast<uint8_t>(payload[j * n + i])) << (8 * j);
+      std::memcpy(d + i, &b, 4);
+    }
+  }
+  *depth = out;
+  return true;
 }
 
 }  // namespace recon

@@ -13,8 +13,8 @@ std::string CameraText(const Intrinsics& k) {
                      k.height, k.fx, k.fy, k.cx, k.cy, k.dist[0], k.dist[1], k.dist[2], k.dist[3], k.dist[4]);
 }
 
-void SaveFrame(const DecodedFrame& f, EntryWriter* w) {
-  w->AddFile("depth.exr", EncodeDepthExr(f.depth));
+void SaveFrame(const DecodedFrame& f, double depth_scale, EntryWriter* w) {
+  w->AddFile("depth.rcdz", EncodeDepthBlob(f.depth, depth_scale));
   w->AddFile("colour.rcim", EncodeImageBlob(f.colour));
   w->SetMeta({{"t", f.t},
               {"width", f.depth.cols},
@@ -25,7 +25,7 @@ void SaveFrame(const DecodedFrame& f, EntryWriter* w) {
 cv::Mat LoadDepth(const CacheEntry& e) {
   cv::Mat depth;
   std::string error;
-  if (!DecodeDepthExr(e.File("depth.exr"), &depth, &error)) throw std::runtime_error("depth.exr: " + error);
+  if (!DecodeDepthBlob(e.File("depth.rcdz"), &depth, &error)) throw std::runtime_error("depth.rcdz: " + error);
   return depth;
 }
 
@@ -80,7 +80,7 @@ DecodeStage::DecodeStage(RunContext* ctx, const SessionInfo& session, const Deco
     def.frames[i] = i;
   });
   def.compute = [this](size_t i) { return decoder_.Decode(session_->frames[i]); };
-  def.save = SaveFrame;
+  def.save = [scale = session.depth_scale](const DecodedFrame& f, EntryWriter* w) { SaveFrame(f, scale, w); };
   def.load = LoadFrame;
   items_ = std::make_unique<ItemStage<DecodedFrame>>(ctx, std::move(def));
 }

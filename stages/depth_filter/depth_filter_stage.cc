@@ -30,8 +30,8 @@ DepthFilterStage::DepthFilterStage(RunContext* ctx, const DecodeStage& decode, c
     r.depth = FilterDepth(decode_->Depth(frames[i]), options_, &r.stats);
     return r;
   };
-  def.save = [](const Result& r, EntryWriter* w) {
-    w->AddFile("depth.exr", EncodeDepthExr(r.depth));
+  def.save = [scale = decode.session().depth_scale](const Result& r, EntryWriter* w) {
+    w->AddFile("depth.rcdz", EncodeDepthBlob(r.depth, scale));
     const DepthFilterStats& s = r.stats;
     w->SetMeta({{"valid_in", s.valid_in},
                 {"valid_out", s.valid_out},
@@ -43,7 +43,7 @@ DepthFilterStage::DepthFilterStage(RunContext* ctx, const DecodeStage& decode, c
   def.load = [](const CacheEntry& e) {
     Result r;
     std::string error;
-    if (!DecodeDepthExr(e.File("depth.exr"), &r.depth, &error)) throw std::runtime_error("depth.exr: " + error);
+    if (!DecodeDepthBlob(e.File("depth.rcdz"), &r.depth, &error)) throw std::runtime_error("depth.rcdz: " + error);
     return r;
   };
   items_ = std::make_unique<ItemStage<Result>>(ctx, std::move(def));

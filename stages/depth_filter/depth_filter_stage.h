@@ -13,7 +13,8 @@ namespace recon {
 class DepthFilterStage {
  public:
   static constexpr const char* kName = "depth_filter";
-  static constexpr int kVersion = 1;
+  // 2: depth stored as a lossless RCDZ blob (depth.rcdz) instead of an uncompressed EXR.
+  static constexpr int kVersion = 2;
 
   DepthFilterStage(RunContext* ctx, const DecodeStage& decode, const DepthFilterOptions& options);
 

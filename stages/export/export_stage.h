@@ -56,7 +56,8 @@ struct ExportInputs {
 class ExportStage {
  public:
   static constexpr const char* kName = "export";
-  static constexpr int kVersion = 1;
+  // 2: the TSDF volume stored zstd-compressed (tsdf.bin.zst).
+  static constexpr int kVersion = 2;
 
   ExportStage(RunContext* ctx, const ExportInputs& in, const ExportConfig& config);
 

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -157,6 +158,134 @@ TEST(ImageIoTest, ImageBlobRoundTripsAndRejectsDamage) {
   EXPECT_TRUE(DecodeImageBlob("RCIM").empty());
   const cv::Mat roi = img(cv::Rect(3, 4, 20, 10));  // non-contiguous input
   EXPECT_EQ(cv::norm(roi, DecodeImageBlob(EncodeImageBlob(roi)), cv::NORM_INF), 0.0);
+}
+
+// Bitwise equality of two float images (NaN equal to NaN, -0 unequal to +0).
+bool SameBits(const cv::Mat& a, const cv::Mat& b) {
+  if (a.size() != b.size() || a.type() != b.type()) return false;
+  for (int y = 0; y < a.rows; ++y)
+    if (std::memcmp(a.ptr(y), b.ptr(y), a.cols * a.elemSize()) != 0) return false;
+  return true;
+}
+
+TEST(ImageIoTest, ColourBlobOfRealFramesIsExactAndSmaller) {
+  // The predicted planes on real camera images: exact, and smaller than zstd on the raw pixels.
+  const auto dir = test::SampleDataDir() / "rgbd_dataset_freiburg1_desk_9frames" / "rgb";
+  size_t files = 0;
+  for (const auto& f : std::filesystem::directory_iterator(dir)) {
+    const cv::Mat img = DecodeImage(test::ReadFileOrDie(f.path()));
+    ASSERT_EQ(img.type(), CV_8UC3) << f.path();
+    const std::string blob = EncodeImageBlob(img);
+    const cv::Mat back = DecodeImageBlob(blob);
+    ASSERT_EQ(back.type(), CV_8UC3);
+    EXPECT_EQ(cv::norm(img, back, cv::NORM_INF), 0.0) << f.path();
+    // The same bytes as one grey plane take the raw path (zstd on the pixels as they are).
+    const size_t raw_zstd = EncodeImageBlob(img.reshape(1)).size();
+    EXPECT_LT(blob.size() * 5, raw_zstd * 4) << f.path();  // at least a fifth smaller
+    ++files;
+  }
+  EXPECT_EQ(files, 9u);
+  // Other layouts keep the raw pixels (version 1) and also round-trip.
+  cv::Mat grey(11, 17, CV_16UC1);
+  cv::randu(grey, cv::Scalar::all(0), cv::Scalar::all(65535));
+  EXPECT_EQ(cv::norm(grey, DecodeImageBlob(EncodeImageBlob(grey)), cv::NORM_INF), 0.0);
+  cv::Mat one_row(1, 5, CV_8UC3, cv::Scalar(255, 0, 7)), one_col(6, 1, CV_8UC3, cv::Scalar(0, 255, 1));
+  EXPECT_EQ(cv::norm(one_row, DecodeImageBlob(EncodeImageBlob(one_row)), cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(one_col, DecodeImageBlob(EncodeImageBlob(one_col)), cv::NORM_INF), 0.0);
+}
+
+TEST(ImageIoTest, DepthBlobOfRealFramesIsBitExactAndSmall) {
+  for (const char* session : {"rgbd_dataset_freiburg1_desk_9frames", "rgbd_dataset_freiburg3_cabinet_keyframes"}) {
+    const auto dir = test::SampleDataDir() / session / "depth";
+    size_t files = 0, bytes = 0, raw = 0;
+    for (const auto& f : std::filesystem::directory_iterator(dir)) {
+      const cv::Mat units = DecodeImage(test::ReadFileOrDie(f.path()));
+      ASSERT_EQ(units.type(), CV_16UC1);
+      cv::Mat depth;
+      units.convertTo(depth, CV_32F, 1.0 / 5000);  // as the frame decoder makes it
+      const std::string blob = EncodeDepthBlob(depth, 5000);
+      cv::Mat back;
+      std::string error;
+      ASSERT_TRUE(DecodeDepthBlob(blob, &back, &error)) << error;
+      EXPECT_TRUE(SameBits(depth, back)) << f.path();
+      bytes += blob.size();
+      raw += depth.total() * 4;
+      ++files;
+    }
+    EXPECT_GT(files, 0u);
+    // Whole sensor units: far below the 4 bytes per pixel of the floats (a 16-bit plane at most).
+    EXPECT_LT(bytes * 4, raw) << session;
+  }
+}
+
+TEST(ImageIoTest, DepthBlobKeepsEveryOtherValueBitForBit) {
+  cv::Mat depth(24, 32, CV_32FC1);
+  const float step = DepthStep(5000);
+  for (int y = 0; y < depth.rows; ++y)
+    for (int x = 0; x < depth.cols; ++x) depth.at<float>(y, x) = static_cast<float>(100 * y + x) * step;
+  // The values a unit count cannot stand for: NaN, -0, infinity, negative, between two units, above 2^16 units.
+  depth.at<float>(0, 1) = std::numeric_limits<float>::quiet_NaN();
+  depth.at<float>(1, 2) = -0.0f;
+  depth.at<float>(2, 3) = std::numeric_limits<float>::infinity();
+  depth.at<float>(3, 4) = -1.5f;
+  depth.at<float>(4, 5) = 1.00001f;
+  depth.at<float>(5, 6) = 70000 * step;
+  cv::Mat back;
+  std::string error;
+  ASSERT_TRUE(DecodeDepthBlob(EncodeDepthBlob(depth, 5000), &back, &error)) << error;
+  EXPECT_TRUE(SameBits(depth, back));
+  // Metric floats (no sensor units): the float planes, also exact; and a wrong scale changes nothing.
+  cv::Mat metric(20, 30, CV_32FC1);
+  cv::randu(metric, cv::Scalar(0.3), cv::Scalar(4.0));
+  for (double units : {5000.0, 1000.0, 0.0}) {
+    ASSERT_TRUE(DecodeDepthBlob(EncodeDepthBlob(metric, units), &back, &error)) << error;
+    EXPECT_TRUE(SameBits(metric, back)) << units;
+  }
+  EXPECT_EQ(EncodeDepthBlob(depth, 5000), EncodeDepthBlob(depth.clone(), 5000));  // deterministic
+  const cv::Mat empty(0, 0, CV_32FC1);
+  ASSERT_TRUE(DecodeDepthBlob(EncodeDepthBlob(empty, 5000), &back, &error)) << error;
+  EXPECT_TRUE(back.empty());
+}
+
+TEST(ImageIoTest, DamagedDepthBlobIsAnErrorNotACrash) {
+  cv::Mat depth(24, 32, CV_32FC1, cv::Scalar(1.0));
+  const std::string blob = EncodeDepthBlob(depth, 5000);
+  cv::Mat back;
+  std::string error;
+  EXPECT_FALSE(DecodeDepthBlob(blob.substr(0, blob.size() - 3), &back, &error));
+  EXPECT_NE(error.find("damaged or truncated"), std::string::npos) << error;
+  EXPECT_FALSE(DecodeDepthBlob("RCDZ", &back, &error));
+  EXPECT_FALSE(DecodeDepthBlob(EncodeDepthExr(depth), &back, &error));
+  EXPECT_NE(error.find("bad magic"), std::string::npos) << error;
+  std::string huge = blob;
+  const int32_t rows = 1 << 30;
+  std::memcpy(huge.data() + 8, &rows, 4);  // a header asking for 2^30 x 32 pixels
+  EXPECT_FALSE(DecodeDepthBlob(huge, &back, &error));
+  EXPECT_NE(error.find("out of range"), std::string::npos) << error;
+}
+
+}  // namespace
+}  // namespace recon
+
+#include "pipeline/core/compress.h"
+
+namespace recon {
+namespace {
+
+TEST(CompressTest, RoundTripsAndRefusesDamageAndHugeClaims) {
+  std::string data(100000, '\0');
+  for (size_t i = 0; i < data.size(); i += 7) data[i] = static_cast<char>(i % 251);
+  const std::string z = CompressBytes(data);
+  EXPECT_LT(z.size(), data.size() / 2);
+  std::string back, error;
+  ASSERT_TRUE(DecompressBytes(z, &back, &error)) << error;
+  EXPECT_EQ(back, data);
+  EXPECT_FALSE(DecompressBytes(z.substr(0, z.size() - 5), &back, &error));
+  EXPECT_FALSE(DecompressBytes("not zstd", &back, &error));
+  EXPECT_FALSE(DecompressBytes(z, &back, &error, 1000));  // the frame says 100000 bytes
+  EXPECT_NE(error.find("out of range"), std::string::npos) << error;
+  ASSERT_TRUE(DecompressBytes(CompressBytes(""), &back, &error)) << error;
+  EXPECT_TRUE(back.empty());
 }
 
 }  // namespace

@@ -125,8 +125,8 @@ TEST_F(CacheBehaviourTest, DamagedEntriesAreDetectedRecomputedAndReported) {
   // Truncate one decode entry's depth and flip a byte in one depth_filter entry.
   const std::string dkey = StageOf(a, "decode")["keys"][3];
   const std::string fkey = StageOf(a, "depth_filter")["keys"][5];
-  const auto dfile = work_.path() / "cache" / "decode" / dkey.substr(0, 2) / dkey / "depth.exr";
-  const auto ffile = work_.path() / "cache" / "depth_filter" / fkey.substr(0, 2) / fkey / "depth.exr";
+  const auto dfile = work_.path() / "cache" / "decode" / dkey.substr(0, 2) / dkey / "depth.rcdz";
+  const auto ffile = work_.path() / "cache" / "depth_filter" / fkey.substr(0, 2) / fkey / "depth.rcdz";
   std::filesystem::resize_file(dfile, std::filesystem::file_size(dfile) / 2);
   {
     std::fstream f(ffile, std::ios::in | std::ios::out | std::ios::binary);
