@@ -7,7 +7,7 @@ target_compile_definitions(recon_test_support PRIVATE
 
 recon_add_test(core_test SOURCES core/hash_test.cc core/text_test.cc core/image_io_test.cc DEPS recon_core recon_test_support opencv_imgcodecs opencv_imgproc)
 recon_add_shared_test(core_shared_test SOURCES core/image_io_teddy_test.cc DEPS recon_core opencv_imgcodecs)
-recon_add_test(cache_test SOURCES cache/cache_test.cc DEPS recon_cache)
+recon_add_test(cache_test SOURCES cache/cache_test.cc cache/lease_test.cc DEPS recon_cache)
 recon_add_test(config_test SOURCES config/config_test.cc DEPS recon_config)
 
 # The folders' layering (core, cache, config -> stages -> run -> cli; eval, compare and report above the

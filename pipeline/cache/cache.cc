@@ -2,12 +2,16 @@
 
 #include <fmt/format.h>
 
+#include <fcntl.h>
+#include <sys/stat.h>
+
 #include <atomic>
 #include <cerrno>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 
+#include "pipeline/cache/lease.h"
 #include "pipeline/core/error.h"
 #include "pipeline/core/fs.h"
 
@@ -19,6 +23,26 @@ constexpr uint64_t kMapFileBytes = uint64_t{4} << 20;  // 4 MiB: larger cache fi
 constexpr const char* kManifestName = "manifest.json";
 constexpr const char* kFormat = "recon-cache-entry";
 constexpr int kFormatVersion = 1;
+
+// True when every field Lookup and CacheEntry read has the type EntryWriter writes: json::value()
+// throws for another ("format": 1), and a float too large for the integer asked for is undefined.
+bool HasOurFieldTypes(const nlohmann::json& m) {
+  using json = nlohmann::json;
+  const auto absent_or = [](const json& j, const char* key, bool (json::*is_type)() const noexcept) {
+    const auto it = j.find(key);
+    return it == j.end() || ((*it).*is_type)();
+  };
+  if (!absent_or(m, "format", &json::is_string) || !absent_or(m, "format_version", &json::is_number_integer) ||
+      !absent_or(m, "key", &json::is_string) || !absent_or(m, "stage", &json::is_string) || !m.contains("meta") ||
+      !m["meta"].is_object())
+    return false;
+  if (m.contains("files") && m["files"].is_array())
+    for (const json& f : m["files"])
+      if (!f.is_object() || !absent_or(f, "name", &json::is_string) ||
+          !absent_or(f, "size", &json::is_number_unsigned) || !absent_or(f, "xxh3_128", &json::is_string))
+        return false;
+  return true;
+}
 
 }  // namespace
 
@@ -66,11 +90,13 @@ std::string_view CacheEntry::File(std::string_view name) const {
 }
 
 struct Cache::Counters {
+  Counters(const std::filesystem::path& root, Logger* log) : lease(root, log) {}
   std::atomic<int> damaged{0};
+  Lease lease;
 };
 
 Cache::Cache(std::filesystem::path root, Logger* log)
-    : root_(std::move(root)), log_(log), counters_(std::make_unique<Counters>()) {
+    : root_(std::move(root)), log_(log), counters_(std::make_unique<Counters>(root_, log)) {
   CreateDirectories(root_);
   if (const char* stage = std::getenv(kInjectWriteFailureVariable); stage != nullptr) inject_write_failure_ = stage;
 }
@@ -107,7 +133,7 @@ int Cache::SweepStaleTemporaries() const {
       }
     }
   }
-  return removed;
+  return removed + RemoveDeadLeases(root_);
 }
 
 void Cache::Discard(std::string_view stage, const Digest& key, const std::string& reason) const {
@@ -120,6 +146,7 @@ void Cache::Discard(std::string_view stage, const Digest& key, const std::string
 std::optional<CacheEntry> Cache::Lookup(std::string_view stage, const Digest& key, Load load, bool* was_damaged) const {
   if (was_damaged != nullptr) *was_damaged = false;
   const std::filesystem::path dir = EntryDir(stage, key);
+  counters_->lease.Pin(stage, key.Hex());  // before the entry is looked at (lease.h)
   std::error_code ec;
   if (!std::filesystem::is_directory(dir, ec)) return std::nullopt;
 
@@ -136,6 +163,7 @@ std::optional<CacheEntry> Cache::Lookup(std::string_view stage, const Digest& ke
   }
   nlohmann::json manifest = nlohmann::json::parse(*manifest_text, nullptr, /*allow_exceptions=*/false);
   if (manifest.is_discarded() || !manifest.is_object()) return damaged("manifest is not valid JSON");
+  if (!HasOurFieldTypes(manifest)) return damaged("manifest has a field of the wrong type");
   if (manifest.value("format", "") != kFormat || manifest.value("format_version", 0) != kFormatVersion)
     return damaged("unknown manifest format");
   if (manifest.value("key", "") != key.Hex() || manifest.value("stage", "") != stage)
@@ -147,7 +175,9 @@ std::optional<CacheEntry> Cache::Lookup(std::string_view stage, const Digest& ke
     const std::string name = f.value("name", "");
     const uint64_t size = f.value("size", uint64_t{0});
     Digest expected;
-    if (name.empty() || !Digest::FromHex(f.value("xxh3_128", ""), &expected))
+    // A name with a '/' would read outside the entry (an absolute "/dev/zero" without end).
+    if (name.empty() || name.find('/') != std::string::npos || name == "." || name == ".." ||
+        !Digest::FromHex(f.value("xxh3_128", ""), &expected))
       return damaged("manifest file record is malformed");
     CacheEntry::Contents contents;
     // Large files (a session's TSDF, mesh, cloud) are mapped rather than read: see MappedFile.
@@ -167,10 +197,12 @@ std::optional<CacheEntry> Cache::Lookup(std::string_view stage, const Digest& ke
       return damaged(fmt::format("file '{}' fails its checksum", name));
     if (load == Load::kKeepFiles) files.emplace(name, std::move(contents));
   }
+  ::utimensat(AT_FDCWD, dir.c_str(), nullptr, 0);  // used now; failure (a read-only cache) is harmless
   return CacheEntry(dir, std::move(manifest), std::move(files));
 }
 
 std::unique_ptr<EntryWriter> Cache::Create(std::string_view stage, const StageKey& key, int version) const {
+  counters_->lease.Pin(stage, key.digest.Hex());
   return std::unique_ptr<EntryWriter>(new EntryWriter(this, std::string(stage), key, version));
 }
 

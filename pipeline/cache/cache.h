@@ -4,10 +4,14 @@
 //   <stage>/<kk>/<key>/manifest.json + files   a complete entry (kk = the key's first two hex digits)
 //   <stage>/.tmp/<key>.<unique>/               an entry being written (never read)
 //   <stage>/.trash/                            damaged or replaced entries, removed right away
+//   .leases/                                   which entries running processes use (lease.h)
 // An entry is written into .tmp, its manifest (files, sizes, checksums, key ingredients) last, and
 // then the directory is renamed into place. Entries are immutable: a writer that finds the entry
 // already present discards its own copy. An entry whose manifest or files do not check out is a
-// miss: it is moved to .trash with a warning.
+// miss: it is moved to .trash with a warning. Every entry a Cache looks up or writes is pinned in
+// the process's lease first, so that `recon gc` leaves it alone while the process runs, and a hit
+// marks the entry used now (the entry folder's modification time, which gc's --older-than and
+// --max-size order by).
 #pragma once
 
 #include <nlohmann/json.hpp>
@@ -130,7 +134,8 @@ class Cache {
   void Discard(std::string_view stage, const Digest& key, const std::string& reason) const;
 
   // Removes what writers killed mid-way left in the temporary areas (only this host's dead
-  // processes' leftovers, so concurrent runs are unaffected). Returns how many were removed.
+  // processes' leftovers, so concurrent runs are unaffected) and the leases of ended processes.
+  // Returns how many were removed.
   int SweepStaleTemporaries() const;
 
   std::filesystem::path EntryDir(std::string_view stage, const Digest& key) const;

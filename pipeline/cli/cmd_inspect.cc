@@ -6,12 +6,14 @@
 #include <algorithm>
 #include <filesystem>
 #include <iterator>
+#include <map>
 #include <optional>
 
 #include "pipeline/cli/commands.h"
 #include "pipeline/core/error.h"
 #include "pipeline/core/fs.h"
 #include "pipeline/manifest/run_manifest.h"
+#include "pipeline/run/gc.h"
 #include "pipeline/run/run_folder.h"
 
 namespace recon {
@@ -68,7 +70,7 @@ Action AddInspectCommand(CLI::App* app, Logger*) {
     std::error_code ec;
     std::vector<fs::path> stages;
     for (const auto& d : fs::directory_iterator(root / "cache", ec))
-      if (d.is_directory()) stages.push_back(d.path());
+      if (d.is_directory() && d.path().filename().string().front() != '.') stages.push_back(d.path());  // not .leases
     std::sort(stages.begin(), stages.end());
     std::string text = fmt::format("work directory {}\ncache:\n", root.string());
     for (const fs::path& s : stages) {
@@ -76,6 +78,23 @@ Action AddInspectCommand(CLI::App* app, Logger*) {
       out["cache"][s.filename().string()] = {{"entries", c.entries}, {"bytes", c.bytes}, {"in_progress", c.in_progress}};
       text += fmt::format("  {:<14} {:>7} entries  {:>11}{}\n", s.filename().string(), c.entries, Size(c.bytes),
                           c.in_progress ? fmt::format("  ({} unfinished)", c.in_progress) : "");
+    }
+    // Disk per frame: the whole cache over the frames it holds (decode entries, one per frame), and
+    // below, each run's own entries over its frames.
+    std::map<std::string, uint64_t> entry_bytes;
+    uint64_t total_bytes = 0;
+    size_t decoded_frames = 0;
+    for (const CacheEntryInfo& e : ListCacheEntries(root / "cache")) {
+      entry_bytes[e.stage + "/" + e.key] = e.bytes;
+      total_bytes += e.bytes;
+      decoded_frames += e.stage == "decode";
+    }
+    out["cache_bytes"] = total_bytes;
+    out["cache_frames"] = decoded_frames;
+    if (decoded_frames > 0) {
+      out["cache_mb_per_frame"] = total_bytes / 1e6 / static_cast<double>(decoded_frames);
+      text += fmt::format("  {:<14} {:>7} frames   {:>11}  {:.2f} MB per frame\n", "total", decoded_frames,
+                          Size(total_bytes), out["cache_mb_per_frame"].get<double>());
     }
     text += "runs:\n";
     for (const RunListing& r : ListRuns(root / "runs")) {
@@ -96,6 +115,17 @@ Action AddInspectCommand(CLI::App* app, Logger*) {
                            item["session"].get<std::string>());
         if (m.metrics.contains("ate_m"))
           line += fmt::format("  ATE {:.4f} m", m.metrics["ate_m"]["rmse"].get<double>());
+        uint64_t run_bytes = 0;
+        for (const StageRecord& s : m.stages)
+          for (const std::string& key : s.keys) {
+            const auto it = entry_bytes.find(s.name + "/" + key);
+            if (it != entry_bytes.end()) run_bytes += it->second;
+          }
+        item["cache_bytes"] = run_bytes;
+        if (frames > 0) {
+          item["cache_mb_per_frame"] = run_bytes / 1e6 / static_cast<double>(frames);
+          line += fmt::format("  cache {:.2f} MB per frame", item["cache_mb_per_frame"].get<double>());
+        }
         item["stages"] = nlohmann::json::array();
         for (const StageRecord& s : m.stages) {
           item["stages"].push_back(

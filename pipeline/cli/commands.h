@@ -21,5 +21,6 @@ Action AddInspectCommand(CLI::App* app, Logger* log);
 Action AddCompareCommand(CLI::App* app, Logger* log);
 Action AddBatchCommand(CLI::App* app, Logger* log);
 Action AddReportCommand(CLI::App* app, Logger* log);
+Action AddGcCommand(CLI::App* app, Logger* log);
 
 }  // namespace recon

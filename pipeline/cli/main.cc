@@ -48,6 +48,8 @@ int main(int argc, char** argv) {
       recon::AddCompareCommand);
   add("batch", "Run every session under a folder (N at a time, one shared cache) and summarise.",
       recon::AddBatchCommand);
+  add("gc", "Remove the cache entries no kept run references (safe while other runs use the cache).",
+      recon::AddGcCommand);
   add("report", "Write a self-contained HTML report of a run (plots, 3D mesh view).", recon::AddReportCommand);
   try {
     app.parse(argc, argv);
