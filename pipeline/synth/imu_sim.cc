@@ -33,8 +33,10 @@ std::vector<ImuSample> SimulateImu(const Trajectory& trajectory, const SynthOpti
     s.gyro = st.angular_velocity + bg;
     s.accel = r.transpose() * (st.acceleration - GravityWorld()) + ba;
     // Always draw, so that the noise of sample k does not depend on whether noise is enabled.
-    const Eigen::Vector3d ng(rng.Normal(), rng.Normal(), rng.Normal());
-    const Eigen::Vector3d na(rng.Normal(), rng.Normal(), rng.Normal());
+    // One draw per statement, z to x (see NormalVector), so that the noise is the same whatever the
+    // compiler's order of evaluating arguments.
+    const Eigen::Vector3d ng = rng.NormalVector();
+    const Eigen::Vector3d na = rng.NormalVector();
     s.gyro += sg * ng;
     s.accel += sa * na;
     samples.push_back(s);

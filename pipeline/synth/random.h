@@ -8,6 +8,8 @@
 #include <cstdint>
 #include <initializer_list>
 
+#include <Eigen/Core>
+
 namespace recon::synth {
 
 // What a random stream is for; part of its key so that two purposes never share numbers.
@@ -61,6 +63,12 @@ class Rng {
     spare_ = r * std::sin(a);
     has_spare_ = true;
     return r * std::cos(a);
+  }
+  // Three standard normals as (x, y, z), drawn z first: the order in which g++ evaluated
+  // Vector3d(Normal(), Normal(), Normal()), whose order C++ leaves unspecified (clang goes x first).
+  Eigen::Vector3d NormalVector() {
+    const double z = Normal(), y = Normal(), x = Normal();
+    return {x, y, z};
   }
 
  private:

@@ -88,10 +88,14 @@ Scene Scene::Make(uint64_t seed) {
       scene.boxes_.push_back(leg);
     }
   SceneBox on_table;
-  on_table.half = Eigen::Vector3d(rng.Uniform(0.06, 0.14), rng.Uniform(0.06, 0.12), rng.Uniform(0.05, 0.12));
+  // The order of function arguments' evaluation is unspecified (g++ goes last to first, clang first to
+  // last), so each draw is its own statement: a seed gives the same scene whatever the compiler. Last
+  // to first, as the g++ builds drew them, so that sessions generated before are unchanged.
+  const double half_z = rng.Uniform(0.05, 0.12), half_y = rng.Uniform(0.06, 0.12), half_x = rng.Uniform(0.06, 0.14);
+  on_table.half = Eigen::Vector3d(half_x, half_y, half_z);
   on_table.yaw = rng.Uniform(-0.8, 0.8);
-  on_table.centre =
-      Eigen::Vector3d(table_x + rng.Uniform(-0.3, 0.3), table_y + rng.Uniform(-0.08, 0.08), 0.76 + on_table.half.z());
+  const double dy = rng.Uniform(-0.08, 0.08), dx = rng.Uniform(-0.3, 0.3);
+  on_table.centre = Eigen::Vector3d(table_x + dx, table_y + dy, 0.76 + on_table.half.z());
   scene.boxes_.push_back(on_table);
 
   for (const SceneBox& b : scene.boxes_) {

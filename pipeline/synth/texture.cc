@@ -89,7 +89,9 @@ void DrawShapes(cv::Mat* image, double texel_m, double background, Rng& rng) {
   const int kFonts[] = {cv::FONT_HERSHEY_SIMPLEX, cv::FONT_HERSHEY_DUPLEX, cv::FONT_HERSHEY_COMPLEX,
                         cv::FONT_HERSHEY_TRIPLEX, cv::FONT_HERSHEY_PLAIN};
   for (int i = 0; i < count; ++i) {
-    const cv::Point centre(rng.UniformInt(0, image->cols - 1), rng.UniformInt(0, image->rows - 1));
+    // Two statements: the order of evaluating arguments is the compiler's (g++: last first).
+    const int centre_y = rng.UniformInt(0, image->rows - 1), centre_x = rng.UniformInt(0, image->cols - 1);
+    const cv::Point centre(centre_x, centre_y);
     const cv::Scalar colour = RandomScalar(rng, background);
     const double kind = rng.Uniform();
     if (kind < 0.3) {

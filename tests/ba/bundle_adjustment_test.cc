@@ -56,8 +56,12 @@ Scene MakeScene(int cameras, int points, double pose_noise, double outlier_fract
     T.linear() = Eigen::AngleAxisd(0.02 * c, Eigen::Vector3d::UnitY()).toRotationMatrix();
     p.poses.push_back(T);
   }
-  for (int k = 0; k < points; ++k)
-    p.landmarks.push_back(Eigen::Vector3d(u01(rng) * 2 - 0.6, u01(rng) * 1.4 - 0.7, 1.5 + u01(rng)));
+  // Each draw is its own statement (z first, as g++ evaluated the arguments): C++ leaves the order of
+  // evaluating a call's arguments unspecified, and clang goes x first, which drew another scene.
+  for (int k = 0; k < points; ++k) {
+    const double z = u01(rng), y = u01(rng), x = u01(rng);
+    p.landmarks.push_back(Eigen::Vector3d(x * 2 - 0.6, y * 1.4 - 0.7, 1.5 + z));
+  }
   for (int l = 0; l < points; ++l) {
     for (int c = 0; c < cameras; ++c) {
       const Eigen::Vector3d x = p.poses[c].inverse() * p.landmarks[l];
@@ -67,7 +71,8 @@ Scene MakeScene(int cameras, int points, double pose_noise, double outlier_fract
       o.keyframe = c;
       o.landmark = l;
       o.pixel_sigma = 1;
-      o.pixel = px + Eigen::Vector2d(n01(rng), n01(rng));
+      const double noise_y = n01(rng), noise_x = n01(rng);
+      o.pixel = px + Eigen::Vector2d(noise_x, noise_y);
       o.depth_sigma = 0.003 * x.z() * x.z();
       o.depth = x.z() + o.depth_sigma * n01(rng);
       if (u01(rng) < outlier_fraction) o.pixel += Eigen::Vector2d(40 + 40 * u01(rng), -30);
@@ -81,7 +86,10 @@ Scene MakeScene(int cameras, int points, double pose_noise, double outlier_fract
     for (int k = 0; k < 6; ++k) xi[k] = pose_noise * n01(rng) * (k < 3 ? 1.0 : 0.5);
     s.start.poses[c] = p.poses[c] * ExpSE3(xi);
   }
-  for (auto& X : s.start.landmarks) X += 0.01 * Eigen::Vector3d(n01(rng), n01(rng), n01(rng));
+  for (auto& X : s.start.landmarks) {
+    const double z = n01(rng), y = n01(rng), x = n01(rng);
+    X += 0.01 * Eigen::Vector3d(x, y, z);
+  }
   return s;
 }
 

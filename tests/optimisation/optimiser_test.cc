@@ -34,11 +34,20 @@ Eigen::Isometry3d Perturbation(const Vector6& delta) {
   return T;
 }
 
+// (x, y, z) drawn from `u` z first; see RandomPose.
+Eigen::Vector3d UniformVector(std::uniform_real_distribution<double>& u, std::mt19937_64* rng) {
+  const double z = u(*rng), y = u(*rng), x = u(*rng);
+  return {x, y, z};
+}
+
 Eigen::Isometry3d RandomPose(std::mt19937_64* rng, double extent) {
   std::uniform_real_distribution<double> u(-1, 1);
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear() = Eigen::Quaterniond(u(*rng), u(*rng), u(*rng), u(*rng)).normalized().toRotationMatrix();
-  T.translation() = extent * Eigen::Vector3d(u(*rng), u(*rng), u(*rng));
+  // One draw per statement, last argument first (g++'s order): C++ leaves the order of evaluating a
+  // call's arguments unspecified, and clang's (first to last) drew other graphs.
+  const double qz = u(*rng), qy = u(*rng), qx = u(*rng), qw = u(*rng);
+  T.linear() = Eigen::Quaterniond(qw, qx, qy, qz).normalized().toRotationMatrix();
+  T.translation() = extent * UniformVector(u, rng);
   return T;
 }
 
@@ -133,8 +142,8 @@ Synthetic MakeCircleGraph(uint64_t seed, int false_loops, const Spec& spec = Spe
     int i = node(bad_rng), j = node(bad_rng);
     if (i > j) std::swap(i, j);
     if (j - i < 10 || !pairs.insert({i, j}).second) continue;
-    const Eigen::Vector3d dir = Eigen::Vector3d(u(bad_rng), u(bad_rng), u(bad_rng)).normalized();
-    const Eigen::Vector3d axis = Eigen::Vector3d(u(bad_rng), u(bad_rng), u(bad_rng)).normalized();
+    const Eigen::Vector3d dir = UniformVector(u, &bad_rng).normalized();
+    const Eigen::Vector3d axis = UniformVector(u, &bad_rng).normalized();
     Eigen::Isometry3d wrong = Eigen::Isometry3d::Identity();
     wrong.translation() = metres(bad_rng) * dir;
     wrong.linear() = Eigen::AngleAxisd(degrees(bad_rng) * kPi / 180, axis).toRotationMatrix();
