@@ -19,6 +19,51 @@ if(RECON_LLD)
   add_link_options(-fuse-ld=lld)
 endif()
 
+# ---- fuzzing (tests/fuzz, scripts/fuzz) -----------------------------------------------------------
+# RECON_FUZZ=ON (clang only): every target also gets libFuzzer's coverage instrumentation
+# (-fsanitize=fuzzer-no-link), so the parsers' own branches guide the fuzzer; the harnesses alone link
+# libFuzzer. Implies RECON_SANITIZE=address,undefined when that is empty, so that a memory or
+# undefined-behaviour error is a crash. The same build folder (build-asan) serves the ASan + UBSan test
+# run: a test executable links the sanitizers' runtime, which has the coverage hooks.
+option(RECON_FUZZ "Build the libFuzzer harnesses of tests/fuzz (needs clang)" OFF)
+if(RECON_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "RECON_FUZZ=ON needs clang: configure with -DCMAKE_CXX_COMPILER=clang++")
+  endif()
+  if(NOT RECON_SANITIZE)
+    set(RECON_SANITIZE "address,undefined" CACHE STRING "" FORCE)
+  endif()
+  if(NOT RECON_SANITIZE MATCHES "address")
+    message(FATAL_ERROR "RECON_FUZZ=ON runs under ASan: RECON_SANITIZE=${RECON_SANITIZE} lacks address")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
+
+# ---- sanitizers (scripts/test --sanitize) --------------------------------------------------------
+# RECON_SANITIZE: a comma list for -fsanitize= (address,undefined or thread), compiled into and linked
+# with every target of the project (the third-party libraries stay uninstrumented; see
+# tests/sanitizers/ for the reports they cause). Undefined behaviour aborts instead of printing and
+# going on, so a test that hits it fails. Use it in a build folder of its own, with RelWithDebInfo
+# (scripts/setup --sanitize: -O2 -g1, line tables only: all a report's stack needs, and quicker to
+# compile and link than full debug information).
+set(RECON_SANITIZE "" CACHE STRING "sanitizers for -fsanitize= (address,undefined or thread); empty: none")
+if(RECON_SANITIZE)
+  if(RECON_SANITIZE MATCHES "thread" AND RECON_SANITIZE MATCHES "address|leak")
+    message(FATAL_ERROR "RECON_SANITIZE=${RECON_SANITIZE}: thread cannot be combined with address or leak")
+  endif()
+  add_compile_options(-fsanitize=${RECON_SANITIZE} -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${RECON_SANITIZE})
+  if(RECON_SANITIZE MATCHES "thread")
+    # RunContext::ParallelFor on std::threads instead of oneTBB (pipeline/stage/context.cc).
+    add_compile_definitions(RECON_PLAIN_THREADS=1)
+  endif()
+  if(RECON_SANITIZE MATCHES "undefined")
+    add_compile_options(-fno-sanitize-recover=undefined)
+  endif()
+  message(STATUS "recon: sanitizers ${RECON_SANITIZE}")
+endif()
+# ---- end sanitizers ------------------------------------------------------------------------------
+
 # Debian's PCL drags VTK in through its config file; we use none of PCL's VTK parts.
 set(CMAKE_DISABLE_FIND_PACKAGE_VTK ON)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
@@ -62,14 +107,24 @@ function(recon_add_module name)
   target_link_libraries(${name} PUBLIC ${ARG_PUBLIC_DEPS} PRIVATE ${ARG_PRIVATE_DEPS})
 endfunction()
 
-# recon_add_test(NAME SOURCES ... DEPS ...): one GoogleTest executable per area. Tests find the
+# recon_add_test(NAME SOURCES ... DEPS ... [LABELS ...]): one GoogleTest executable per area. Tests find the
 # sources and the recon binary through tests/support (compiled-in paths, overridable by environment).
+# LABELS adds CTest labels to every test of the executable: "fast" (unit tests that run in seconds,
+# no pipeline run: `scripts/test --sanitize address,undefined` runs them), "concurrency" (the cache's
+# concurrent writers and killed runs: `scripts/test --sanitize thread`).
 function(recon_add_test name)
-  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
+  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS;LABELS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_compile_options(${name} PRIVATE ${RECON_WARNINGS})
   target_link_libraries(${name} PRIVATE ${ARG_DEPS} recon_test_support GTest::gtest_main)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  if(ARG_LABELS)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${ARG_LABELS}")
+    foreach(label ${ARG_LABELS})
+      set_property(GLOBAL APPEND PROPERTY RECON_TESTS_LABELLED_${label} ${name})
+    endforeach()
+  else()
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  endif()
 endfunction()
 
 # Tests on the real data beside the checkout (../shared: fr3/teddy, the independent evaluator
@@ -108,4 +163,14 @@ if(RECON_BUILD_TESTS)
   include(GoogleTest)
   message(STATUS "recon: tests on ../shared (label shared): ${RECON_HAVE_SHARED} (${RECON_SHARED_DIR_ABSOLUTE})")
   add_subdirectory(tests)
+  # recon_tests_fast, recon_tests_concurrency: build just the executables of the tests with that label
+  # (what `scripts/test --sanitize` builds before `ctest -L LABEL`).
+  foreach(label fast concurrency)
+    get_property(label_tests GLOBAL PROPERTY RECON_TESTS_LABELLED_${label})
+    add_custom_target(recon_tests_${label} DEPENDS ${label_tests})
+  endforeach()
+endif()
+# A fuzz build without the tests: the harnesses alone (with the tests, tests/CMakeLists.txt adds them).
+if(RECON_FUZZ AND NOT RECON_BUILD_TESTS)
+  add_subdirectory(tests/fuzz)
 endif()

@@ -106,7 +106,10 @@ class YamlReader : public OptionVisitor {
   // Fails on any key of the map that no field claimed.
   void RejectUnknown(const std::vector<std::string>& known) const {
     for (const auto& kv : map_) {
-      const std::string key = kv.first.as<std::string>();
+      if (!kv.first.IsScalar())
+        throw ConfigError(fmt::format("{}: a key of section '{}' is a map or a list, not a name",
+                                      Where(source_, kv.first), section_));
+      const std::string key = kv.first.Scalar();
       if (seen_.count(key) == 0)
         throw ConfigError(fmt::format("{}: unknown key '{}.{}'{}", Where(source_, kv.first), section_, key,
                                       Suggest(key, known)));
@@ -169,7 +172,10 @@ class YamlEmitter : public OptionVisitor {
   void Field(const char* name, int* v, const FieldSpec& s) override { Line(name, std::to_string(*v), s); }
   void Field(const char* name, double* v, const FieldSpec& s) override { Line(name, fmt::format("{}", *v), s); }
   void Field(const char* name, std::string* v, const FieldSpec& s) override {
-    Line(name, v->empty() ? "\"\"" : *v, s);
+    // Quoted where YAML needs it ("a #b", "x: y", "[a", ""), so that the dump reads back as the same text.
+    YAML::Emitter e;
+    e << *v;
+    Line(name, e.c_str(), s);
   }
   void Field(const char* name, std::vector<double>* v, const FieldSpec& s) override {
     std::string text = "[";
@@ -236,7 +242,9 @@ void ConfigLoader::ApplyText(const std::string& text, const std::string& source)
   std::vector<std::string> names;
   for (const ConfigSection& s : sections_) names.push_back(s.name);
   for (const auto& kv : root) {
-    const std::string name = kv.first.as<std::string>();
+    if (!kv.first.IsScalar())
+      throw ConfigError(fmt::format("{}: a section name is a map or a list, not a name", Where(source, kv.first)));
+    const std::string name = kv.first.Scalar();
     const ConfigSection* section = Find(name);
     if (section == nullptr)
       throw ConfigError(fmt::format("{}: unknown section '{}'{}", Where(source, kv.first), name, Suggest(name, names)));

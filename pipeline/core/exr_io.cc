@@ -7,6 +7,8 @@
 #include <OpenEXR/ImfOutputFile.h>
 #include <OpenEXR/ImfStdIO.h>
 
+#include <fmt/format.h>
+
 #include <cstdint>
 #include <cstring>
 
@@ -38,7 +40,9 @@ class MemoryIStream : public Imf::IStream {
 
  private:
   void Check(int n) const {
-    if (n < 0 || pos_ + static_cast<uint64_t>(n) > bytes_.size()) throw Iex::InputExc("unexpected end of EXR data");
+    // pos_ may be anything a corrupt offset table seeks to: pos_ + n must not wrap around.
+    if (n < 0 || pos_ > bytes_.size() || static_cast<uint64_t>(n) > bytes_.size() - pos_)
+      throw Iex::InputExc("unexpected end of EXR data");
   }
   std::string_view bytes_;
   uint64_t pos_ = 0;
@@ -68,11 +72,21 @@ class MemoryOStream : public Imf::OStream {
   size_t pos_ = 0;
 };
 
-// The EXR files the cache holds are ours: one FLOAT channel, uncompressed scan lines. For those, the
-// pixels are copied straight out of the bytes (0.03 ms instead of OpenEXR's 1.8 ms per 640x480 frame,
-// paid by every stage that reads the filtered depth). Anything else, or anything that does not check
-// out, goes through OpenEXR (false here). Little-endian hosts only, as the format itself.
-bool DecodeOwnFloatExr(std::string_view bytes, cv::Mat* depth) {
+// What DecodeDepthExr needs to know of an EXR header before decoding, read without OpenEXR: the
+// attributes are (name, type, int32 size, value) records up to an empty name. Little-endian hosts
+// only, as the format itself.
+struct ExrHeaderScan {
+  bool plain = false;  // scan lines, single part, not deep
+  bool one_float_channel = false, uncompressed = false, have_window = false;
+  int32_t xmin = 0, ymin = 0, xmax = -1, ymax = -1;
+  size_t end = 0;  // the first byte after the header (the line offset table)
+
+  int64_t width() const { return int64_t{xmax} - xmin + 1; }
+  int64_t height() const { return int64_t{ymax} - ymin + 1; }
+};
+
+// False when the bytes do not start with a complete EXR header.
+bool ScanExrHeader(std::string_view bytes, ExrHeaderScan* h) {
   if constexpr (__BYTE_ORDER__ != __ORDER_LITTLE_ENDIAN__) return false;
   const auto* p = reinterpret_cast<const unsigned char*>(bytes.data());
   const size_t n = bytes.size();
@@ -83,7 +97,8 @@ bool DecodeOwnFloatExr(std::string_view bytes, cv::Mat* depth) {
   };
   if (n < 8 || std::memcmp(p, "\x76\x2f\x31\x01", 4) != 0) return false;
   const auto version = static_cast<uint32_t>(i32(4));
-  if ((version & 0xffu) != 2 || (version & 0x1a00u) != 0) return false;  // scan lines, single part, not deep
+  if ((version & 0xffu) != 2) return false;
+  h->plain = (version & 0x1a00u) == 0;
   size_t pos = 8;
   auto read_string = [&](std::string_view* out) {
     const size_t start = pos;
@@ -93,8 +108,6 @@ bool DecodeOwnFloatExr(std::string_view bytes, cv::Mat* depth) {
     ++pos;
     return true;
   };
-  bool one_float_channel = false, uncompressed = false, have_window = false;
-  int32_t xmin = 0, ymin = 0, xmax = -1, ymax = -1;
   for (;;) {
     std::string_view name, type;
     if (!read_string(&name)) return false;
@@ -102,7 +115,7 @@ bool DecodeOwnFloatExr(std::string_view bytes, cv::Mat* depth) {
     if (!read_string(&type) || pos + 4 > n) return false;
     const int32_t size = i32(pos);
     pos += 4;
-    if (size < 0 || pos + static_cast<size_t>(size) > n) return false;
+    if (size < 0 || static_cast<size_t>(size) > n - pos) return false;
     const size_t value = pos, end = pos + static_cast<size_t>(size);
     if (name == "channels" && type == "chlist") {
       // name, int32 pixel type, uint8 pLinear + 3 reserved, int32 x and y sampling; "" ends the list.
@@ -117,29 +130,47 @@ bool DecodeOwnFloatExr(std::string_view bytes, cv::Mat* depth) {
         q += 16;
         ++count;
       }
-      one_float_channel = ok && count == 1;
+      h->one_float_channel = ok && count == 1;
     } else if (name == "compression" && type == "compression" && size == 1) {
-      uncompressed = p[value] == 0;
+      h->uncompressed = p[value] == 0;
     } else if (name == "dataWindow" && type == "box2i" && size == 16) {
-      xmin = i32(value);
-      ymin = i32(value + 4);
-      xmax = i32(value + 8);
-      ymax = i32(value + 12);
-      have_window = true;
+      h->xmin = i32(value);
+      h->ymin = i32(value + 4);
+      h->xmax = i32(value + 8);
+      h->ymax = i32(value + 12);
+      h->have_window = true;
     }
     pos = end;
   }
-  if (!one_float_channel || !uncompressed || !have_window || xmax < xmin || ymax < ymin) return false;
-  const int64_t width = int64_t{xmax} - xmin + 1, height = int64_t{ymax} - ymin + 1;
-  if (width > (1 << 15) || height > (1 << 15)) return false;
+  h->end = pos;
+  return true;
+}
+
+// The EXR files the cache holds are ours: one FLOAT channel, uncompressed scan lines. For those, the
+// pixels are copied straight out of the bytes (0.03 ms instead of OpenEXR's 1.8 ms per 640x480 frame,
+// paid by every stage that reads the filtered depth). Anything else, or anything that does not check
+// out, goes through OpenEXR (false here).
+bool DecodeOwnFloatExr(std::string_view bytes, const ExrHeaderScan& h, cv::Mat* depth) {
+  if (!h.plain || !h.one_float_channel || !h.uncompressed || !h.have_window || h.xmax < h.xmin || h.ymax < h.ymin)
+    return false;
+  const auto* p = reinterpret_cast<const unsigned char*>(bytes.data());
+  const size_t n = bytes.size();
+  auto i32 = [&](size_t at) {
+    int32_t v;
+    std::memcpy(&v, p + at, 4);
+    return v;
+  };
+  const int64_t width = h.width(), height = h.height();
+  if (!ImageSizeAllowed(width, height)) return false;
   const size_t row_bytes = static_cast<size_t>(width) * sizeof(float);
+  const size_t pos = h.end;
   if (pos + static_cast<size_t>(height) * 8 > n) return false;
   cv::Mat out(static_cast<int>(height), static_cast<int>(width), CV_32FC1);
   for (int64_t r = 0; r < height; ++r) {
     uint64_t offset;
     std::memcpy(&offset, p + pos + static_cast<size_t>(r) * 8, 8);
     if (offset > n || n - offset < 8 + row_bytes) return false;
-    if (i32(offset) != ymin + r || i32(offset + 4) != static_cast<int32_t>(row_bytes)) return false;
+    if (i32(offset) != h.ymin + r || i32(offset + 4) != static_cast<int32_t>(row_bytes)) return false;
     std::memcpy(out.ptr<float>(static_cast<int>(r)), p + offset + 8, row_bytes);
   }
   *depth = out;
@@ -170,7 +201,20 @@ std::string EncodeDepthExr(const cv::Mat& depth, bool compress) {
 }
 
 bool DecodeDepthExr(std::string_view bytes, cv::Mat* depth, std::string* error) {
-  if (DecodeOwnFloatExr(bytes, depth)) return true;
+  // OpenEXR trusts the header: it allocates (and clears) what an attribute's size field claims (4 bytes
+  // of a float 1.0 read as a size: 1 GB) and what the data window claims before it reads a pixel. So
+  // the header is checked here first: every attribute inside the bytes, a data window of a size the
+  // decoders accept.
+  ExrHeaderScan header;
+  if (__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__ && !ScanExrHeader(bytes, &header)) {
+    *error = "not an EXR file, or its header is truncated";
+    return false;
+  }
+  if (DecodeOwnFloatExr(bytes, header, depth)) return true;
+  if (header.have_window && !ImageSizeAllowed(header.width(), header.height())) {
+    *error = fmt::format("EXR data window {} x {} is not a size recon decodes", header.width(), header.height());
+    return false;
+  }
   return DecodeDepthExrWithOpenExr(bytes, depth, error);
 }
 
@@ -179,8 +223,12 @@ bool DecodeDepthExrWithOpenExr(std::string_view bytes, cv::Mat* depth, std::stri
     MemoryIStream stream(bytes);
     Imf::InputFile file(stream, 1);
     const Imath::Box2i dw = file.header().dataWindow();
-    const int width = dw.max.x - dw.min.x + 1;
-    const int height = dw.max.y - dw.min.y + 1;
+    const int64_t wide = int64_t{dw.max.x} - dw.min.x + 1, high = int64_t{dw.max.y} - dw.min.y + 1;
+    if (!ImageSizeAllowed(wide, high)) {
+      *error = fmt::format("EXR data window {} x {} is not a size recon decodes", wide, high);
+      return false;
+    }
+    const int width = static_cast<int>(wide), height = static_cast<int>(high);
     const Imf::ChannelList& channels = file.header().channels();
     const char* name = nullptr;
     for (const char* candidate : {"Z", "Y", "R", "depth", "D"})

@@ -411,7 +411,7 @@ std::string EncodeDepthBlob(const cv::Mat& depth, double units_per_metre) {
     h.mode = kQuantised;
     h.exceptions = static_cast<uint32_t>(exceptions.size());
     payload.resize(n * sizeof(uint16_t) + exceptions.size() * sizeof(DepthException));
-    std::memcpy(payload.data(), units.data(), n * sizeof(uint16_t));
+    if (n > 0) std::memcpy(payload.data(), units.data(), n * sizeof(uint16_t));  // (data() may be null at 0)
     if (!exceptions.empty())
       std::memcpy(payload.data() + n * sizeof(uint16_t), exceptions.data(), exceptions.size() * sizeof(DepthException));
   } else {

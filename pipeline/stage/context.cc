@@ -1,11 +1,26 @@
 #include "pipeline/stage/context.h"
 
+#include <tbb/global_control.h>
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
+#include <atomic>
+#include <exception>
+#include <mutex>
 #include <thread>
+#include <vector>
 
 namespace recon {
+
+#if defined(RECON_PLAIN_THREADS)
+namespace {
+// ThreadSanitizer builds: oneTBB may use no worker thread of its own, so every TBB loop inside a stage
+// (the depth filter's rows, ICP's chunks, the TSDF's blocks) runs on the thread that calls it. TSan
+// cannot see the synchronisation inside Debian's uninstrumented libtbb, and reported each such loop's
+// result, read after the loop, as a race; the threads left are ours (ParallelFor below), all visible.
+const tbb::global_control serial_tbb(tbb::global_control::max_allowed_parallelism, 1);
+}  // namespace
+#endif
 
 struct RunContext::Arena {
   explicit Arena(int n) : arena(n) {}
@@ -26,6 +41,35 @@ void RunContext::ParallelFor(size_t n, const std::function<void(size_t)>& fn) co
     for (size_t i = 0; i < n; ++i) fn(i);
     return;
   }
+#if defined(RECON_PLAIN_THREADS)
+  // ThreadSanitizer builds (RECON_SANITIZE=thread): the items run on std::threads taking the next index
+  // from an atomic counter, whose synchronisation TSan sees, instead of in oneTBB's uninstrumented
+  // scheduler, whose hand-offs it cannot see (every TBB task would be a false race, see
+  // tests/sanitizers/tsan.supp). So the stage-level parallelism (frames and pairs at once, each writing
+  // its cache entry) is checked by TSan; the results are the same, as for any thread count.
+  // As with TBB, the first exception stops the loop and is rethrown here.
+  std::atomic<size_t> next{0};
+  std::mutex failure_mutex;
+  std::exception_ptr failure;
+  auto work = [&] {
+    for (size_t i = next++; i < n; i = next++) {
+      try {
+        fn(i);
+      } catch (...) {
+        std::lock_guard<std::mutex> lock(failure_mutex);
+        if (!failure) failure = std::current_exception();
+        next = n;
+      }
+    }
+  };
+  std::vector<std::thread> workers;
+  const size_t helpers = std::min(n, static_cast<size_t>(threads_)) - 1;
+  for (size_t t = 0; t < helpers; ++t) workers.emplace_back(work);
+  work();
+  for (std::thread& t : workers) t.join();
+  if (failure) std::rethrow_exception(failure);
+  return;
+#endif
   arena_->arena.execute([&] {
     tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 1), [&](const tbb::blocked_range<size_t>& r) {
       for (size_t i = r.begin(); i != r.end(); ++i) fn(i);

@@ -70,18 +70,26 @@ Intrinsics ReadOpen3dIntrinsics(const fs::path& file) {
   if (j.is_discarded() || !j.is_object()) throw InputError(name + ": not valid JSON");
   if (!j.contains("intrinsic_matrix") || !j["intrinsic_matrix"].is_array() || j["intrinsic_matrix"].size() != 9)
     throw InputError(name + ": expected 'intrinsic_matrix' with 9 numbers (column-major)");
+  // Checked before conversion: a float such as 1e20 does not fit an int (undefined behaviour).
+  auto pixels = [&](const char* key) {
+    const auto it = j.find(key);
+    if (it == j.end() || !it->is_number_integer() || *it <= 0 || *it >= 1 << 15)
+      throw InputError(fmt::format("{}: '{}' must be a whole number of pixels, 1 to 32767", name, key));
+    return it->get<int>();
+  };
   Intrinsics k;
-  try {
-    k.width = j.at("width").get<int>();
-    k.height = j.at("height").get<int>();
-    const auto& m = j["intrinsic_matrix"];
-    k.fx = m[0].get<double>();
-    k.fy = m[4].get<double>();
-    k.cx = m[6].get<double>();
-    k.cy = m[7].get<double>();
-  } catch (const nlohmann::json::exception& e) {
-    throw InputError(name + ": " + e.what());
-  }
+  k.width = pixels("width");
+  k.height = pixels("height");
+  const auto& m = j["intrinsic_matrix"];
+  for (int i : {0, 4, 6, 7})
+    if (!m[i].is_number() || !std::isfinite(m[i].get<double>()))
+      throw InputError(fmt::format("{}: intrinsic_matrix[{}] is not a finite number", name, i));
+  k.fx = m[0].get<double>();
+  k.fy = m[4].get<double>();
+  k.cx = m[6].get<double>();
+  k.cy = m[7].get<double>();
+  if (!(k.fx > 0 && k.fy > 0))
+    throw InputError(name + ": the focal lengths (intrinsic_matrix[0] and [4]) must be positive");
   return k;
 }
 

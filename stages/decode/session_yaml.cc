@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 #include <yaml-cpp/yaml.h>
 
+#include <cmath>
 #include <set>
 
 #include "pipeline/core/error.h"
@@ -16,24 +17,45 @@ namespace {
                              : fmt::format("{}: {}: {}", source, key, what));
 }
 
+// A finite number: YAML's .inf and .nan are numbers to yaml-cpp, but no value of a session.yaml can be
+// one (an infinite IMU time offset was accepted and put every sample out of range; found by fuzzing).
 double Number(const std::string& source, const YAML::Node& n, const std::string& key) {
+  double v = 0;
   try {
-    if (n.IsScalar()) return n.as<double>();
+    if (!n.IsScalar()) Fail(source, n, key, "expected a number");
+    v = n.as<double>();
   } catch (const YAML::Exception&) {
+    Fail(source, n, key, "expected a number");
   }
-  Fail(source, n, key, "expected a number");
+  if (!std::isfinite(v)) Fail(source, n, key, "expected a finite number, not " + n.Scalar());
+  return v;
+}
+
+// A text value (a file name, a format); a map or a list there is an error, not yaml-cpp's exception.
+std::string Text(const std::string& source, const YAML::Node& n, const std::string& key) {
+  if (!n.IsScalar()) Fail(source, n, key, "expected a single value");
+  return n.Scalar();
 }
 
 void RejectUnknown(const std::string& source, const YAML::Node& map, const std::string& prefix,
                    const std::set<std::string>& known) {
   for (const auto& kv : map) {
-    const std::string k = kv.first.as<std::string>();
+    if (!kv.first.IsScalar()) Fail(source, kv.first, prefix + "?", "a key must be a plain name, not a map or a list");
+    const std::string k = kv.first.Scalar();
     if (known.count(k) == 0) {
       std::string list;
       for (const std::string& s : known) list += (list.empty() ? "" : ", ") + s;
       Fail(source, kv.first, prefix + k, fmt::format("unknown key (known: {})", list));
     }
   }
+}
+
+// A whole number of pixels, checked before the conversion to int (1e20 does not fit one).
+int Pixels(const std::string& source, const YAML::Node& n, const std::string& key) {
+  const double v = Number(source, n, key);
+  if (!(v >= 1 && v < 1 << 15) || v != std::floor(v))
+    Fail(source, n, key, "expected a whole number of pixels, 1 to 32767");
+  return static_cast<int>(v);
 }
 
 std::vector<double> Numbers(const std::string& source, const YAML::Node& n, const std::string& key, size_t count) {
@@ -57,7 +79,7 @@ SessionYaml ParseSessionYaml(const std::string& text, const std::string& source)
   if (!root.IsMap()) throw InputError(source + ": expected a map (format:, camera:, depth_scale:, imu:)");
   RejectUnknown(source, root, "", {"format", "camera", "depth_scale", "imu", "synth", "name", "notes"});
   if (root["format"]) {
-    out.format = root["format"].as<std::string>();
+    out.format = Text(source, root["format"], "format");
     if (out.format != "tum" && out.format != "redwood")
       Fail(source, root["format"], "format", "expected tum or redwood");
   }
@@ -67,8 +89,8 @@ SessionYaml ParseSessionYaml(const std::string& text, const std::string& source)
     Intrinsics k;
     for (const char* req : {"width", "height", "fx", "fy", "cx", "cy"})
       if (!cam[req]) Fail(source, cam, std::string("camera.") + req, "missing");
-    k.width = static_cast<int>(Number(source, cam["width"], "camera.width"));
-    k.height = static_cast<int>(Number(source, cam["height"], "camera.height"));
+    k.width = Pixels(source, cam["width"], "camera.width");
+    k.height = Pixels(source, cam["height"], "camera.height");
     k.fx = Number(source, cam["fx"], "camera.fx");
     k.fy = Number(source, cam["fy"], "camera.fy");
     k.cx = Number(source, cam["cx"], "camera.cx");
@@ -89,7 +111,7 @@ SessionYaml ParseSessionYaml(const std::string& text, const std::string& source)
     if (!imu.IsMap()) Fail(source, imu, "imu", "expected a map {file, time_offset, cam_from_imu, gravity}");
     RejectUnknown(source, imu, "imu.", {"file", "time_offset", "cam_from_imu", "gravity", "gyro_noise", "accel_noise"});
     if (!imu["file"]) Fail(source, imu, "imu.file", "missing");
-    out.imu_file = imu["file"].as<std::string>();
+    out.imu_file = Text(source, imu["file"], "imu.file");
     if (imu["time_offset"]) out.imu_time_offset = Number(source, imu["time_offset"], "imu.time_offset");
     if (imu["cam_from_imu"]) {
       const auto m = Numbers(source, imu["cam_from_imu"], "imu.cam_from_imu", 16);

@@ -1,1 +1,1 @@
-recon_add_test(ba_test SOURCES bundle_adjustment_test.cc anchoring_test.cc DEPS stage_ba_core stage_optimisation_core)
+recon_add_test(ba_test LABELS fast SOURCES bundle_adjustment_test.cc anchoring_test.cc DEPS stage_ba_core stage_optimisation_core)

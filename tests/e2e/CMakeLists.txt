@@ -1,9 +1,11 @@
 add_library(recon_e2e_support STATIC e2e_support.cc tum_modes.cc)
 target_link_libraries(recon_e2e_support PUBLIC recon_test_support recon_core recon_manifest nlohmann_json::nlohmann_json GTest::gtest)
+# The tests run the recon binary: building one of them (alone, e.g. through recon_tests_concurrency) builds it.
+add_dependencies(recon_e2e_support recon)
 
 recon_add_test(e2e_ba_test SOURCES ba_test.cc DEPS recon_e2e_support)
-recon_add_test(e2e_cache_test SOURCES cache_behaviour_test.cc DEPS recon_e2e_support)
-recon_add_test(e2e_kill_test SOURCES kill_test.cc DEPS recon_e2e_support)
+recon_add_test(e2e_cache_test LABELS concurrency SOURCES cache_behaviour_test.cc DEPS recon_e2e_support)
+recon_add_test(e2e_kill_test LABELS concurrency SOURCES kill_test.cc DEPS recon_e2e_support)
 recon_add_test(e2e_bad_input_test SOURCES bad_input_test.cc DEPS recon_e2e_support opencv_imgcodecs)
 recon_add_test(e2e_cli_test SOURCES cli_test.cc DEPS recon_e2e_support)
 recon_add_test(e2e_odometry_test SOURCES odometry_test.cc DEPS recon_e2e_support stage_registration recon_eval)

@@ -1,0 +1,2 @@
+loop_closure:
+  vocabulary: "a #b"

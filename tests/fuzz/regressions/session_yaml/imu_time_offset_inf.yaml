@@ -1,0 +1,4 @@
+#  5000
+imu:
+  file: imu.csv‡‡‡‡‡‡‡‡‡
+  time_offset: .inf

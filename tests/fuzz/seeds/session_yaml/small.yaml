@@ -1,0 +1,2 @@
+format: redwood
+depth_scale: 1000
