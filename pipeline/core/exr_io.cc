@@ -85,16 +85,19 @@ struct ExrHeaderScan {
   int64_t height() const { return int64_t{ymax} - ymin + 1; }
 };
 
+// The int32 at `at` (EXR is little-endian, as the hosts this reads on).
+int32_t ReadInt32(const unsigned char* at) {
+  int32_t v;
+  std::memcpy(&v, at, 4);
+  return v;
+}
+
 // False when the bytes do not start with a complete EXR header.
 bool ScanExrHeader(std::string_view bytes, ExrHeaderScan* h) {
   if constexpr (__BYTE_ORDER__ != __ORDER_LITTLE_ENDIAN__) return false;
   const auto* p = reinterpret_cast<const unsigned char*>(bytes.data());
   const size_t n = bytes.size();
-  auto i32 = [&](size_t at) {
-    int32_t v;
-    std::memcpy(&v, p + at, 4);
-    return v;
-  };
+  auto i32 = [&](size_t at) { return ReadInt32(p + at); };
   if (n < 8 || std::memcmp(p, "\x76\x2f\x31\x01", 4) != 0) return false;
   const auto version = static_cast<uint32_t>(i32(4));
   if ((version & 0xffu) != 2) return false;
@@ -155,11 +158,7 @@ bool DecodeOwnFloatExr(std::string_view bytes, const ExrHeaderScan& h, cv::Mat* 
     return false;
   const auto* p = reinterpret_cast<const unsigned char*>(bytes.data());
   const size_t n = bytes.size();
-  auto i32 = [&](size_t at) {
-    int32_t v;
-    std::memcpy(&v, p + at, 4);
-    return v;
-  };
+  auto i32 = [&](size_t at) { return ReadInt32(p + at); };
   const int64_t width = h.width(), height = h.height();
   if (!ImageSizeAllowed(width, height)) return false;
   const size_t row_bytes = static_cast<size_t>(width) * sizeof(float);

@@ -1,5 +1,8 @@
 #include "tests/e2e/e2e_support.h"
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <gtest/gtest.h>
 
 #include <sstream>
@@ -60,5 +63,20 @@ std::vector<std::string> Lines(const std::string& text) {
 }
 
 std::filesystem::path DeskSession() { return SourceDir() / "sample_data" / "rgbd_dataset_freiburg1_desk_9frames"; }
+
+pid_t SpawnQuiet(const std::vector<std::string>& args) {
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    const int null = ::open("/dev/null", O_WRONLY);
+    ::dup2(null, 1);
+    ::dup2(null, 2);
+    std::vector<char*> argv;
+    for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    ::execv(argv[0], argv.data());
+    ::_exit(127);
+  }
+  return pid;
+}
 
 }  // namespace recon::test

@@ -3,6 +3,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include <sys/types.h>
+
 #include <filesystem>
 #include <map>
 #include <string>
@@ -35,5 +37,9 @@ std::vector<std::string> Lines(const std::string& text);
 
 // The fr1/desk 9-frame sample session in the repository.
 std::filesystem::path DeskSession();
+
+// Starts args[0] (a path) with args as its argv, stdout and stderr to /dev/null, and returns at once
+// with its pid (the caller signals and waits for it).
+pid_t SpawnQuiet(const std::vector<std::string>& args);
 
 }  // namespace recon::test

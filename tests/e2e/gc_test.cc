@@ -179,21 +179,6 @@ TEST_F(GcTest, UnreadableManifestOrUnknownRunRemovesNothing) {
   EXPECT_EQ(Gc({"--max-size", "12 parsecs"}).exit_code, 2);
 }
 
-pid_t Spawn(const std::vector<std::string>& args) {
-  const pid_t pid = ::fork();
-  if (pid == 0) {
-    const int null = ::open("/dev/null", O_WRONLY);
-    ::dup2(null, 1);
-    ::dup2(null, 2);
-    std::vector<char*> argv;
-    for (const std::string& s : args) argv.push_back(const_cast<char*>(s.c_str()));
-    argv.push_back(nullptr);
-    ::execv(argv[0], argv.data());
-    ::_exit(127);
-  }
-  return pid;
-}
-
 // The pins in the one live lease of a cache (a run in progress).
 std::set<std::string> LeasePins(const fs::path& cache) {
   std::set<std::string> out;
@@ -223,7 +208,7 @@ TEST(GcWhileRunningTest, NeverRemovesWhatARunningProcessUses) {
 
   // A second run reuses old's decode and feature entries and computes its own registrations;
   // stopped (SIGSTOP) once it has pinned some of those, it holds its lease while gc runs.
-  const pid_t pid = Spawn(run("new", work, changed));
+  const pid_t pid = SpawnQuiet(run("new", work, changed));
   std::set<std::string> pins;
   for (int i = 0; i < 6000; ++i) {  // up to 60 s
     if (fs::exists(work / "cache" / ".leases")) {

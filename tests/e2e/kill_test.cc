@@ -16,21 +16,6 @@
 namespace recon::test {
 namespace {
 
-pid_t Spawn(const std::vector<std::string>& args) {
-  const pid_t pid = ::fork();
-  if (pid == 0) {
-    const int null = ::open("/dev/null", O_WRONLY);
-    ::dup2(null, 1);
-    ::dup2(null, 2);
-    std::vector<char*> argv;
-    for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-    argv.push_back(nullptr);
-    ::execv(argv[0], argv.data());
-    ::_exit(127);
-  }
-  return pid;
-}
-
 class KillTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
@@ -77,7 +62,7 @@ TEST_F(KillTest, SigkillAtRandomMomentsThenResumeGivesIdenticalResults) {
     for (int kill = 0; kill < 3; ++kill) {  // up to three kills in a row on the same work dir
       const double at = moment(rng);
       moments += std::to_string(at) + "s ";
-      const pid_t pid = Spawn(Args(work.path()));
+      const pid_t pid = SpawnQuiet(Args(work.path()));
       ::usleep(static_cast<useconds_t>(at * 1e6));
       ::kill(pid, SIGKILL);
       int status = 0;
