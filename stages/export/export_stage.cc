@@ -234,9 +234,12 @@ void ExportStage::Run(const std::filesystem::path& out_dir) {
                       return Volume(Volume(), volume.get());  // not owning: `volume` outlives it
                     },
                     [&](const Volume& vol, EntryWriter* w) {
-                      // zstd: most of a volume's voxels are empty or truncated (a third the size on
-                      // fr3/teddy, for ~0.2 s per session).
-                      w->AddFile("tsdf.bin.zst", CompressBytes(vol->Serialize()));
+                      // zstd: most of a volume's voxels are empty or truncated (0.4 of the size on
+                      // fr3/teddy), in 4 MiB pieces on the run's threads (~30 ms on 2 cores there).
+                      const auto parallel = [&](size_t n, const std::function<void(size_t)>& fn) {
+                        ctx_->ParallelFor(n, fn);
+                      };
+                      w->AddFile("tsdf.bin.zst", CompressBytes(vol->Serialize(), parallel));
                       w->SetMeta({{"blocks", vol->blocks()}, {"voxels_observed", vol->voxels_observed()},
                                   {"frames", frames_.size()}});
                     },

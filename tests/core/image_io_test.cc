@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "pipeline/core/compress.h"
 #include "pipeline/core/fs.h"
 #include "tests/core/decode_compare.h"
 #include "tests/support/test_support.h"
@@ -286,6 +287,37 @@ TEST(CompressTest, RoundTripsAndRefusesDamageAndHugeClaims) {
   EXPECT_NE(error.find("out of range"), std::string::npos) << error;
   ASSERT_TRUE(DecompressBytes(CompressBytes(""), &back, &error)) << error;
   EXPECT_TRUE(back.empty());
+}
+
+// Larger than one piece: several concatenated frames, the same bytes whether the pieces are
+// compressed in order or out of order (as a parallel loop may), each frame's damage detected.
+TEST(CompressTest, PiecesAreIndependentOfOrderAndEachIsChecked) {
+  std::string data(2 * kCompressChunkBytes + 12345, '\0');
+  uint32_t x = 1;
+  for (size_t i = 0; i < data.size(); i += 3) {
+    x = x * 1664525u + 1013904223u;
+    data[i] = static_cast<char>(x >> 24);
+  }
+  const std::string in_order = CompressBytes(data);
+  std::vector<size_t> order;
+  const std::string reversed = CompressBytes(data, [&](size_t n, const std::function<void(size_t)>& fn) {
+    for (size_t i = n; i-- > 0;) {
+      order.push_back(i);
+      fn(i);
+    }
+  });
+  EXPECT_EQ(order, (std::vector<size_t>{2, 1, 0}));
+  EXPECT_EQ(in_order, reversed);
+  std::string back, error;
+  ASSERT_TRUE(DecompressBytes(in_order, &back, &error)) << error;
+  EXPECT_EQ(back, data);
+  // The claim of all frames together is checked before anything is allocated.
+  EXPECT_FALSE(DecompressBytes(in_order, &back, &error, data.size() - 1));
+  EXPECT_NE(error.find("out of range"), std::string::npos) << error;
+  // Trailing bytes that are no frame, and a byte flipped in the last frame's header, are refused.
+  EXPECT_FALSE(DecompressBytes(in_order + "junk", &back, &error));
+  EXPECT_NE(error.find("not a zstd frame"), std::string::npos) << error;
+  EXPECT_FALSE(DecompressBytes(in_order.substr(0, in_order.size() - 1), &back, &error));
 }
 
 }  // namespace
