@@ -8,6 +8,7 @@
 #include <cmath>
 #include <csetjmp>
 #include <cstring>
+#include <memory>
 
 #include <vector>
 
@@ -177,9 +178,12 @@ std::string EncodePng(const cv::Mat& image, int level) {
 namespace {
 
 constexpr char kBlobMagic[4] = {'R', 'C', 'I', 'M'};
-// Version 1: the pixels as they are. Version 2 (8-bit, 3 channels): predicted planes (below).
+// Version 1: the pixels as they are. Version 2 (8-bit, 3 channels; written before decode version 3):
+// colour-difference planes with PNG-"Average" prediction, still read. Version 3 (8-bit, 3 channels):
+// colour-difference planes with "Up" prediction (below).
 constexpr uint32_t kBlobVersionRaw = 1;
-constexpr uint32_t kBlobVersionPredicted = 2;
+constexpr uint32_t kBlobVersionAverage = 2;
+constexpr uint32_t kBlobVersionUp = 3;
 // Caps what a blob header may ask for before anything is allocated: 2^28 bytes of pixels (16k x 16k
 // grey), far above any camera; bytes that claim more are not ours.
 constexpr uint64_t kMaxBlobPixelsBytes = uint64_t{1} << 28;
@@ -191,9 +195,31 @@ struct BlobHeader {
   uint64_t raw_size;
 };
 
+// One zstd context per thread for each direction, kept for the thread's life: a context costs an
+// allocation and a table reset that, per call, would be a visible part of a 640x480 frame's cost.
+ZSTD_CCtx* CompressionContext() {
+  thread_local std::unique_ptr<ZSTD_CCtx, size_t (*)(ZSTD_CCtx*)> ctx(ZSTD_createCCtx(), ZSTD_freeCCtx);
+  return ctx.get();
+}
+ZSTD_DCtx* DecompressionContext() {
+  thread_local std::unique_ptr<ZSTD_DCtx, size_t (*)(ZSTD_DCtx*)> ctx(ZSTD_createDCtx(), ZSTD_freeDCtx);
+  return ctx.get();
+}
+
+// zstd level 1 with a 2^10-entry match table instead of level 1's 2^13 for inputs this size: the
+// cache's pixel planes are prediction residuals and sensor units, with few long repeats to find, so
+// the smaller table costs about 1 % in size (measured on TUM and JPEG-decoded colour) and saves a
+// quarter of the compression time. Decoding is unaffected.
+constexpr int kZstdLevel = 1;
+constexpr int kZstdHashLog = 10;
+
 std::string Compress(const void* data, size_t size, size_t header_size) {
+  ZSTD_CCtx* ctx = CompressionContext();
+  ZSTD_CCtx_reset(ctx, ZSTD_reset_session_and_parameters);
+  ZSTD_CCtx_setParameter(ctx, ZSTD_c_compressionLevel, kZstdLevel);
+  ZSTD_CCtx_setParameter(ctx, ZSTD_c_hashLog, kZstdHashLog);
   std::string out(header_size + ZSTD_compressBound(size), '\0');
-  const size_t n = ZSTD_compress(out.data() + header_size, out.size() - header_size, data, size, 1);
+  const size_t n = ZSTD_compress2(ctx, out.data() + header_size, out.size() - header_size, data, size);
   if (ZSTD_isError(n)) throw IoError(std::string("zstd compression failed: ") + ZSTD_getErrorName(n));
   out.resize(header_size + n);
   return out;
@@ -207,52 +233,101 @@ bool FrameHoldsExactly(std::string_view compressed, uint64_t size) {
 
 bool Decompress(std::string_view compressed, void* out, size_t size) {
   if (!FrameHoldsExactly(compressed, size)) return false;
-  const size_t n = ZSTD_decompress(out, size, compressed.data(), compressed.size());
+  const size_t n = ZSTD_decompressDCtx(DecompressionContext(), out, size, compressed.data(), compressed.size());
   return !ZSTD_isError(n) && n == size;
 }
 
-// The neighbour prediction of PNG's "Average" filter, on the value left of and above a pixel (one of
-// them at the image's first row or column, 0 at its first pixel). Prediction errors of a natural
-// image cluster around 0, which zstd's entropy stage codes in about half the bits of the pixels.
-inline uint8_t Predict(const uint8_t* row, const uint8_t* up, int x) {
+// A per-thread scratch buffer of at least `size` bytes, contents undefined: the planes of one frame,
+// reused from frame to frame instead of allocated (and zeroed) for every blob.
+uint8_t* Scratch(size_t size) {
+  thread_local std::unique_ptr<uint8_t[]> buffer;
+  thread_local size_t capacity = 0;
+  if (capacity < size) {
+    buffer.reset(new uint8_t[size]);
+    capacity = size;
+  }
+  return buffer.get();
+}
+
+// 8-bit BGR images as three planes: G, (B - G) mod 256 and (R - G) mod 256 (the colour differences
+// vary less than the channels, as in the colour transform of lossless JPEG-LS, Weinberger et al.
+// 2000), each pixel replaced by its difference from the pixel above (PNG's "Up" filter; the row
+// above the first is taken as 0). Prediction errors of a natural image cluster around 0, which
+// zstd's entropy stage codes in about half the bits of the pixels. "Up" is within 3 % of the
+// "Average" predictor's size on TUM colour (smaller on JPEG-decoded colour), and both directions are
+// one pass with no dependence along a row, so they vectorise: decoding costs about a quarter of a
+// PNG decode. `planes` holds 3 * rows * cols bytes.
+// One row each way, on planes: G, B, R in, errors out (or back). `above` holds the row above's
+// G, B-G, R-G (three runs of `cols`), updated to this row's. Contiguous and restrict-qualified, so
+// that the compiler vectorises them; the (de)interleaving of the BGR pixels is OpenCV's SIMD
+// split / merge.
+void EncodeUpRow(const uint8_t* __restrict g, const uint8_t* __restrict b, const uint8_t* __restrict r,
+                 uint8_t* __restrict eg, uint8_t* __restrict eb, uint8_t* __restrict er, uint8_t* __restrict ag,
+                 uint8_t* __restrict ab, uint8_t* __restrict ar, int cols) {
+  for (int x = 0; x < cols; ++x) {
+    const uint8_t db = static_cast<uint8_t>(b[x] - g[x]);
+    const uint8_t dr = static_cast<uint8_t>(r[x] - g[x]);
+    eg[x] = static_cast<uint8_t>(g[x] - ag[x]);
+    eb[x] = static_cast<uint8_t>(db - ab[x]);
+    er[x] = static_cast<uint8_t>(dr - ar[x]);
+    ag[x] = g[x];
+    ab[x] = db;
+    ar[x] = dr;
+  }
+}
+
+void DecodeUpRow(const uint8_t* __restrict eg, const uint8_t* __restrict eb, const uint8_t* __restrict er,
+                 uint8_t* __restrict ag, uint8_t* __restrict ab, uint8_t* __restrict ar, uint8_t* __restrict g,
+                 uint8_t* __restrict b, uint8_t* __restrict r, int cols) {
+  for (int x = 0; x < cols; ++x) {
+    const uint8_t gv = static_cast<uint8_t>(eg[x] + ag[x]);
+    const uint8_t db = static_cast<uint8_t>(eb[x] + ab[x]);
+    const uint8_t dr = static_cast<uint8_t>(er[x] + ar[x]);
+    ag[x] = gv;
+    ab[x] = db;
+    ar[x] = dr;
+    g[x] = gv;
+    b[x] = static_cast<uint8_t>(db + gv);
+    r[x] = static_cast<uint8_t>(dr + gv);
+  }
+}
+
+void EncodeUpPlanes(const cv::Mat& m, uint8_t* planes) {
+  const int rows = m.rows, cols = m.cols;
+  const size_t n = static_cast<size_t>(rows) * static_cast<size_t>(cols);
+  cv::Mat bgr[3];
+  cv::split(m, bgr);
+  std::vector<uint8_t> above(3 * static_cast<size_t>(cols), 0);  // the row above the first: 0
+  for (int y = 0; y < rows; ++y) {
+    uint8_t* eg = planes + static_cast<size_t>(y) * static_cast<size_t>(cols);
+    EncodeUpRow(bgr[1].ptr<uint8_t>(y), bgr[0].ptr<uint8_t>(y), bgr[2].ptr<uint8_t>(y), eg, eg + n, eg + 2 * n,
+                above.data(), above.data() + cols, above.data() + 2 * cols, cols);
+  }
+}
+
+void DecodeUpPlanes(const uint8_t* planes, cv::Mat* m) {
+  const int rows = m->rows, cols = m->cols;
+  const size_t n = static_cast<size_t>(rows) * static_cast<size_t>(cols);
+  cv::Mat bgr[3] = {cv::Mat(rows, cols, CV_8UC1), cv::Mat(rows, cols, CV_8UC1), cv::Mat(rows, cols, CV_8UC1)};
+  std::vector<uint8_t> above(3 * static_cast<size_t>(cols), 0);
+  for (int y = 0; y < rows; ++y) {
+    const uint8_t* eg = planes + static_cast<size_t>(y) * static_cast<size_t>(cols);
+    DecodeUpRow(eg, eg + n, eg + 2 * n, above.data(), above.data() + cols, above.data() + 2 * cols,
+                bgr[1].ptr<uint8_t>(y), bgr[0].ptr<uint8_t>(y), bgr[2].ptr<uint8_t>(y), cols);
+  }
+  cv::merge(bgr, 3, *m);
+}
+
+// Version 2's predictor (PNG's "Average" of the values left and above; the left one alone on the
+// first row, the one above alone in the first column, 0 at the first pixel), kept to read entries
+// written before version 3.
+inline uint8_t PredictAverage(const uint8_t* row, const uint8_t* up, int x) {
   if (up == nullptr) return x > 0 ? row[x - 1] : 0;
   if (x == 0) return up[0];
   return static_cast<uint8_t>((row[x - 1] + up[x]) >> 1);
 }
 
-// 8-bit BGR images as three planes: G, (B - G) mod 256 and (R - G) mod 256 (the colour differences
-// vary less than the channels, as in lossless JPEG-LS's colour transform), each plane replaced by
-// its Average-prediction errors (mod 256). Exactly invertible; half zstd's size on raw camera images.
-std::string PredictedPlanes(const cv::Mat& m) {
-  const int rows = m.rows, cols = m.cols;
-  const size_t n = static_cast<size_t>(rows) * static_cast<size_t>(cols);
-  std::vector<uint8_t> planes(3 * n), err(3 * n);
-  uint8_t* g = planes.data();
-  uint8_t* db = g + n;
-  uint8_t* dr = db + n;
-  for (int y = 0; y < rows; ++y) {
-    const uint8_t* p = m.ptr<uint8_t>(y);
-    const size_t o = static_cast<size_t>(y) * static_cast<size_t>(cols);
-    for (int x = 0; x < cols; ++x) {
-      g[o + x] = p[3 * x + 1];
-      db[o + x] = static_cast<uint8_t>(p[3 * x] - p[3 * x + 1]);
-      dr[o + x] = static_cast<uint8_t>(p[3 * x + 2] - p[3 * x + 1]);
-    }
-  }
-  for (int c = 0; c < 3; ++c) {
-    const uint8_t* plane = planes.data() + static_cast<size_t>(c) * n;
-    uint8_t* e = err.data() + static_cast<size_t>(c) * n;
-    for (int y = 0; y < rows; ++y) {
-      const uint8_t* row = plane + static_cast<size_t>(y) * static_cast<size_t>(cols);
-      const uint8_t* up = y > 0 ? row - cols : nullptr;
-      uint8_t* out = e + static_cast<size_t>(y) * static_cast<size_t>(cols);
-      for (int x = 0; x < cols; ++x) out[x] = static_cast<uint8_t>(row[x] - Predict(row, up, x));
-    }
-  }
-  return std::string(reinterpret_cast<const char*>(err.data()), err.size());
-}
-
-void UnpredictPlanes(const uint8_t* err, cv::Mat* m) {
+void DecodeAveragePlanes(const uint8_t* err, cv::Mat* m) {
   const int rows = m->rows, cols = m->cols;
   const size_t n = static_cast<size_t>(rows) * static_cast<size_t>(cols);
   std::vector<uint8_t> planes(3 * n);
@@ -263,7 +338,7 @@ void UnpredictPlanes(const uint8_t* err, cv::Mat* m) {
       uint8_t* row = plane + static_cast<size_t>(y) * static_cast<size_t>(cols);
       const uint8_t* up = y > 0 ? row - cols : nullptr;
       const uint8_t* in = e + static_cast<size_t>(y) * static_cast<size_t>(cols);
-      for (int x = 0; x < cols; ++x) row[x] = static_cast<uint8_t>(in[x] + Predict(row, up, x));
+      for (int x = 0; x < cols; ++x) row[x] = static_cast<uint8_t>(in[x] + PredictAverage(row, up, x));
     }
   }
   const uint8_t* g = planes.data();
@@ -293,9 +368,10 @@ std::string EncodeImageBlob(const cv::Mat& image) {
   h.raw_size = raw;
   std::string out;
   if (m.type() == CV_8UC3) {
-    h.version = kBlobVersionPredicted;
-    const std::string planes = PredictedPlanes(m);
-    out = Compress(planes.data(), planes.size(), sizeof(h));
+    h.version = kBlobVersionUp;
+    uint8_t* planes = Scratch(raw);
+    EncodeUpPlanes(m, planes);
+    out = Compress(planes, raw, sizeof(h));
   } else {
     h.version = kBlobVersionRaw;
     out = Compress(m.data, raw, sizeof(h));
@@ -310,7 +386,7 @@ cv::Mat DecodeImageBlob(std::string_view bytes) {
   std::memcpy(&h, bytes.data(), sizeof(h));
   if (std::memcmp(h.magic, kBlobMagic, 4) != 0 || h.rows < 0 || h.cols < 0 || h.raw_size > kMaxBlobPixelsBytes)
     return {};
-  const bool predicted = h.version == kBlobVersionPredicted;
+  const bool predicted = h.version == kBlobVersionUp || h.version == kBlobVersionAverage;
   if (!predicted && h.version != kBlobVersionRaw) return {};
   if (predicted && h.type != CV_8UC3) return {};
   // Only what EncodeImageBlob writes: a valid OpenCV type of 1 to 4 channels, a size the decoders
@@ -329,9 +405,12 @@ cv::Mat DecodeImageBlob(std::string_view bytes) {
   if (m.total() * m.elemSize() != h.raw_size) return {};
   const std::string_view compressed = bytes.substr(sizeof(h));
   if (predicted) {
-    std::vector<uint8_t> err(h.raw_size);
-    if (!Decompress(compressed, err.data(), err.size())) return {};
-    UnpredictPlanes(err.data(), &m);
+    uint8_t* planes = Scratch(h.raw_size);
+    if (!Decompress(compressed, planes, h.raw_size)) return {};
+    if (h.version == kBlobVersionUp)
+      DecodeUpPlanes(planes, &m);
+    else
+      DecodeAveragePlanes(planes, &m);
   } else if (!Decompress(compressed, m.data, h.raw_size)) {
     return {};
   }
@@ -366,6 +445,27 @@ uint32_t BitsOf(float v) {
   return b;
 }
 
+// One row of depth as sensor units: out[x] = k where row[x] is exactly float(k) * step (k < 2^16),
+// else 0; returns how many pixels are not such a unit. k comes from the float trick for the nearest
+// integer: adding 1.5 * 2^23 to d / step leaves no fraction bits, so the sum's low mantissa bits
+// hold d / step rounded to an integer (to even on ties, as std::nearbyint) whenever |d / step| <
+// 2^22. Whatever the low 16 bits hold otherwise (NaN, out of range), the unit is kept only if
+// rebuilding it gives d's bits back exactly (so -0 and NaN are never units). No branch and no float
+// comparison in the loop: it vectorises.
+size_t DepthUnitsRow(const float* __restrict row, uint16_t* __restrict out, int cols, float step) {
+  constexpr float kRound = 12582912.0f;         // 1.5 * 2^23
+  constexpr uint32_t kRoundBits = 0x4B400000u;  // its bits
+  size_t misses = 0;
+  for (int x = 0; x < cols; ++x) {
+    const float d = row[x];
+    const uint16_t unit = static_cast<uint16_t>(BitsOf(d / step + kRound) - kRoundBits);
+    const bool exact = BitsOf(static_cast<float>(unit) * step) == BitsOf(d);
+    out[x] = exact ? unit : 0;
+    misses += exact ? 0 : 1;
+  }
+  return misses;
+}
+
 }  // namespace
 
 float DepthStep(double units_per_metre) { return static_cast<float>(1.0 / units_per_metre); }
@@ -381,45 +481,51 @@ std::string EncodeDepthBlob(const cv::Mat& depth, double units_per_metre) {
   // Sensor units: each pixel as the integer k of d = float(k) * step, which is how decoding a 16-bit
   // depth PNG makes it (and every depth the filter keeps is one of those). Pixels that are not such
   // a value (NaN, negative, interpolated) are listed with their bits, so the blob is always exact.
-  std::vector<uint16_t> units;
-  std::vector<DepthException> exceptions;
   const bool quantise = units_per_metre > 0 && std::isfinite(units_per_metre);
+  std::string payload;
+  bool quantised = false;
   if (quantise) {
     const float step = DepthStep(units_per_metre);
-    units.resize(n);
-    for (int y = 0; y < depth.rows; ++y) {
-      const float* row = depth.ptr<float>(y);
-      uint16_t* out = units.data() + static_cast<size_t>(y) * static_cast<size_t>(depth.cols);
-      for (int x = 0; x < depth.cols; ++x) {
-        const float d = row[x];
-        const float k = std::nearbyint(d / step);
-        // Rebuilt from the integer itself, so that -0 or NaN never pass as a unit count.
-        const uint16_t unit = k >= 0 && k <= 65535 ? static_cast<uint16_t>(k) : 0;
-        if (BitsOf(static_cast<float>(unit) * step) == BitsOf(d)) {
-          out[x] = unit;
-        } else {
-          out[x] = 0;
-          exceptions.push_back({static_cast<uint32_t>(y) * static_cast<uint32_t>(depth.cols) + static_cast<uint32_t>(x),
-                                BitsOf(d)});
+    h.step = step;
+    // First pass, branch-free so that it vectorises: every pixel's unit, 0 where the pixel is not
+    // one (its unit rebuilt does not give its bits back), and how many are not.
+    payload.resize(n * sizeof(uint16_t));
+    auto* units = reinterpret_cast<uint16_t*>(payload.data());
+    size_t misses = 0;
+    for (int y = 0; y < depth.rows; ++y)
+      misses += DepthUnitsRow(depth.ptr<float>(y), units + static_cast<size_t>(y) * static_cast<size_t>(depth.cols),
+                              depth.cols, step);
+    // The pixels that are not whole units, listed with their bits (found again only when there are
+    // any, and only while the list stays short enough to be worth it).
+    if (misses <= n / 8) {
+      quantised = true;
+      h.exceptions = static_cast<uint32_t>(misses);
+      payload.resize(n * sizeof(uint16_t) + misses * sizeof(DepthException));
+      size_t j = 0;
+      for (int y = 0; y < depth.rows && j < misses; ++y) {
+        const float* row = depth.ptr<float>(y);
+        const uint16_t* out = reinterpret_cast<const uint16_t*>(payload.data()) +
+                              static_cast<size_t>(y) * static_cast<size_t>(depth.cols);
+        for (int x = 0; x < depth.cols; ++x) {
+          if (out[x] != 0 || BitsOf(row[x]) == 0) continue;  // a unit, or exactly +0 (unit 0)
+          const DepthException e{
+              static_cast<uint32_t>(y) * static_cast<uint32_t>(depth.cols) + static_cast<uint32_t>(x), BitsOf(row[x])};
+          std::memcpy(payload.data() + n * sizeof(uint16_t) + j * sizeof(DepthException), &e, sizeof(e));
+          ++j;
         }
       }
+      if (j != misses) throw IoError("EncodeDepthBlob: inconsistent exception count");
     }
-    h.step = step;
   }
-  std::string payload;
-  if (quantise && exceptions.size() <= n / 8) {
+  if (quantised) {
     h.mode = kQuantised;
-    h.exceptions = static_cast<uint32_t>(exceptions.size());
-    payload.resize(n * sizeof(uint16_t) + exceptions.size() * sizeof(DepthException));
-    if (n > 0) std::memcpy(payload.data(), units.data(), n * sizeof(uint16_t));  // (data() may be null at 0)
-    if (!exceptions.empty())
-      std::memcpy(payload.data() + n * sizeof(uint16_t), exceptions.data(), exceptions.size() * sizeof(DepthException));
   } else {
     // Anything else (metric float depth from an EXR, undistorted by interpolation): the four bytes
     // of each float in four planes, whose high bytes (sign, exponent) repeat and compress well.
     h.mode = kFloatPlanes;
     h.step = 0;
-    payload.resize(n * 4);
+    h.exceptions = 0;
+    payload.assign(n * 4, '\0');
     for (int y = 0; y < depth.rows; ++y) {
       const float* row = depth.ptr<float>(y);
       for (int x = 0; x < depth.cols; ++x) {

@@ -15,7 +15,7 @@ class DecodeStage {
  public:
   static constexpr const char* kName = "decode";
   // 2: depth stored as a lossless RCDZ blob (depth.rcdz), colour as predicted planes.
-  static constexpr int kVersion = 2;
+  static constexpr int kVersion = 3;
 
   // Computes the frame keys: content hashes of each frame's files plus what decoding depends on.
   DecodeStage(RunContext* ctx, const SessionInfo& session, const DecodeOptions& options);

@@ -195,6 +195,51 @@ TEST(ImageIoTest, ColourBlobOfRealFramesIsExactAndSmaller) {
   EXPECT_EQ(cv::norm(one_col, DecodeImageBlob(EncodeImageBlob(one_col)), cv::NORM_INF), 0.0);
 }
 
+// Entries written before decode version 3 hold version-2 colour blobs (colour differences with
+// PNG-"Average" prediction): still read. The blob is built here from the documented layout, with
+// the predictor written out independently of the library's.
+TEST(ImageIoTest, ColourBlobVersion2IsStillRead) {
+  cv::Mat img(7, 9, CV_8UC3);
+  cv::randu(img, cv::Scalar::all(0), cv::Scalar::all(256));
+  const int rows = img.rows, cols = img.cols;
+  const size_t n = static_cast<size_t>(rows) * cols;
+  std::string planes(3 * n, '\0');
+  for (int c = 0; c < 3; ++c) {
+    auto value = [&](int y, int x) -> int {  // G, B - G, R - G (mod 256)
+      const cv::Vec3b p = img.at<cv::Vec3b>(y, x);
+      return c == 0 ? p[1] : ((c == 1 ? p[0] : p[2]) - p[1]) & 0xff;
+    };
+    for (int y = 0; y < rows; ++y) {
+      for (int x = 0; x < cols; ++x) {
+        const int pred = y == 0 ? (x > 0 ? value(y, x - 1) : 0)
+                                : (x == 0 ? value(y - 1, 0) : (value(y, x - 1) + value(y - 1, x)) >> 1);
+        planes[c * n + static_cast<size_t>(y) * cols + x] = static_cast<char>((value(y, x) - pred) & 0xff);
+      }
+    }
+  }
+  struct {
+    char magic[4] = {'R', 'C', 'I', 'M'};
+    uint32_t version = 2;
+    int32_t rows, cols, type;
+    uint64_t raw_size;
+  } h;
+  h.rows = rows;
+  h.cols = cols;
+  h.type = CV_8UC3;
+  h.raw_size = 3 * n;
+  std::string blob(reinterpret_cast<const char*>(&h), sizeof(h));
+  blob += CompressBytes(planes);
+  const cv::Mat back = DecodeImageBlob(blob);
+  ASSERT_EQ(back.type(), CV_8UC3);
+  EXPECT_EQ(cv::norm(img, back, cv::NORM_INF), 0.0);
+  // What is written today is version 3, and also exact.
+  const std::string now = EncodeImageBlob(img);
+  uint32_t version = 0;
+  std::memcpy(&version, now.data() + 4, 4);
+  EXPECT_EQ(version, 3u);
+  EXPECT_EQ(cv::norm(img, DecodeImageBlob(now), cv::NORM_INF), 0.0);
+}
+
 TEST(ImageIoTest, DepthBlobOfRealFramesIsBitExactAndSmall) {
   for (const char* session : {"rgbd_dataset_freiburg1_desk_9frames", "rgbd_dataset_freiburg3_cabinet_keyframes"}) {
     const auto dir = test::SampleDataDir() / session / "depth";
