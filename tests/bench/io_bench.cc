@@ -4,6 +4,8 @@
 //   BM_ReadFile         TryReadFile of a 1.2 MB file (page cache warm)
 //   BM_DecodeTumPng/<decoder>/<file>   a fr3/teddy colour (0) or depth (1) PNG: DecodeImage (0) or
 //                                      OpenCV's imdecode (1), side by side
+//   BM_ColourBlob/<0 encode, 1 decode>  a teddy colour frame as the cache's RCIM blob
+//   BM_DepthBlob/<0 encode, 1 decode>   a teddy depth frame as the cache's RCDZ blob
 // Run: io_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
 
@@ -65,6 +67,41 @@ void BM_DecodeTumPng(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_DecodeTumPng)->Args({0, 0})->Args({1, 0})->Args({0, 1})->Args({1, 1})->Unit(benchmark::kMillisecond);
+
+// A fr3/teddy frame as the cache holds it: colour as CV_8UC3, depth as metres (5000 units per metre).
+cv::Mat TeddyFrame(bool depth) {
+  const std::filesystem::path dir =
+      test::SharedDataDir() / "rgbd_dataset_freiburg3_teddy_200frames" / (depth ? "depth" : "rgb");
+  std::filesystem::path first;
+  for (const auto& e : std::filesystem::directory_iterator(dir))
+    if (first.empty() || e.path() < first) first = e.path();
+  cv::Mat m = cv::imread(first.string(), cv::IMREAD_UNCHANGED);
+  if (depth) m.convertTo(m, CV_32FC1, 1.0 / 5000.0);
+  return m;
+}
+
+void BM_ColourBlob(benchmark::State& state) {
+  const cv::Mat colour = TeddyFrame(false);
+  const std::string bytes = EncodeImageBlob(colour);
+  for (auto _ : state) {
+    if (state.range(0) == 0) benchmark::DoNotOptimize(EncodeImageBlob(colour));
+    else benchmark::DoNotOptimize(DecodeImageBlob(bytes));
+  }
+  state.counters["KB"] = static_cast<double>(bytes.size()) / 1024.0;
+}
+BENCHMARK(BM_ColourBlob)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+
+void BM_DepthBlob(benchmark::State& state) {
+  const cv::Mat depth = TeddyFrame(true);
+  const std::string bytes = EncodeDepthBlob(depth, 5000.0);
+  cv::Mat out;
+  for (auto _ : state) {
+    if (state.range(0) == 0) benchmark::DoNotOptimize(EncodeDepthBlob(depth, 5000.0));
+    else benchmark::DoNotOptimize(DecodeDepthBlob(bytes, &out, nullptr));
+  }
+  state.counters["KB"] = static_cast<double>(bytes.size()) / 1024.0;
+}
+BENCHMARK(BM_DepthBlob)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace recon
