@@ -219,7 +219,6 @@ optimisation:
   gravity_sigma_deg: 3             # std dev of one window's gravity direction, deg
   gravity_window: 0.2              # s of accelerometer samples around a keyframe
   gravity_max_force_error: 0.5     # m/s^2: windows whose mean force is farther from 9.81 are skipped
-  threads: 0                       # threads; 0: hardware concurrency
 
 # ba: keyframe bundle adjustment (poses and landmarks) after the pose graph.
 ba:

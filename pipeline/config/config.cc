@@ -52,6 +52,24 @@ std::string Where(const std::string& source, const YAML::Node& node) {
   return source;
 }
 
+// Keys that configs of earlier releases may still carry: read with a warning, not rejected as unknown.
+struct RetiredKey {
+  const char* section;
+  const char* key;
+  const char* why;
+};
+constexpr RetiredKey kRetiredKeys[] = {
+    {"optimisation", "threads",
+     "the pose-graph solve runs on one thread so that its result does not depend on the thread count, and "
+     "run.threads (--threads) bounds every thread of a run"},
+};
+
+const char* RetiredWhy(const std::string& section, const std::string& key) {
+  for (const RetiredKey& r : kRetiredKeys)
+    if (section == r.section && key == r.key) return r.why;
+  return nullptr;
+}
+
 // Reads the fields of one section from a YAML map, checking types, ranges and unknown keys.
 class YamlReader : public OptionVisitor {
  public:
@@ -103,16 +121,21 @@ class YamlReader : public OptionVisitor {
     *v = out;
   }
 
-  // Fails on any key of the map that no field claimed.
+  // Fails on any key of the map that no field claimed; a retired key is a warning instead.
   void RejectUnknown(const std::vector<std::string>& known) const {
     for (const auto& kv : map_) {
       if (!kv.first.IsScalar())
         throw ConfigError(fmt::format("{}: a key of section '{}' is a map or a list, not a name",
                                       Where(source_, kv.first), section_));
       const std::string key = kv.first.Scalar();
-      if (seen_.count(key) == 0)
-        throw ConfigError(fmt::format("{}: unknown key '{}.{}'{}", Where(source_, kv.first), section_, key,
-                                      Suggest(key, known)));
+      if (seen_.count(key) != 0) continue;
+      if (const char* why = RetiredWhy(section_, key)) {
+        warnings_->push_back(fmt::format("{}: {}.{} is no longer used and is ignored: {}; remove it",
+                                         Where(source_, kv.first), section_, key, why));
+        continue;
+      }
+      throw ConfigError(fmt::format("{}: unknown key '{}.{}'{}", Where(source_, kv.first), section_, key,
+                                    Suggest(key, known)));
     }
   }
 

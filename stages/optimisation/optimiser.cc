@@ -38,7 +38,6 @@ void OptimiserOptions::Describe(OptionVisitor& v) {
   v.Field("gravity_window", &gravity_window, Range(1e-3, 10).Doc("s of accelerometer samples around a keyframe"));
   v.Field("gravity_max_force_error", &gravity_max_force_error,
           Range(0, 100).Doc("m/s^2: windows whose mean force is farther from 9.81 are skipped"));
-  v.Field("threads", &threads, NotInKey(Range(0, 1024).Doc("threads; 0: hardware concurrency")));
 }
 
 PoseGraphEdge BuildGravityEdge(int i, int j, const Eigen::Isometry3d& T_i_j, const Eigen::Vector3d& gravity_i,
@@ -232,7 +231,7 @@ class GraphSolver {
     solver_options.initial_trust_region_radius = kInitialTrustRegionRadius;
     solver_options.max_num_iterations = stage.max_iterations;
     solver_options.function_tolerance = stage.function_tolerance;
-    // One thread whatever `threads` says: Ceres's evaluator adds per-thread partial costs in an order
+    // One thread, whatever run.threads allows: Ceres's evaluator adds per-thread partial costs in an order
     // set by scheduling, and the trust-region radius follows the cost ratio of every step, so with 2
     // threads the poses differ in the last bits from run to run (measured). The factorisation
     // (CHOLMOD) is single-threaded either way; the evaluation is ~10% of the time.

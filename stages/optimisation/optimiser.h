@@ -52,8 +52,6 @@ struct OptimiserOptions {
   double gravity_window = 0.2;       // s of accelerometer samples around a keyframe (no gyro: keep it short)
   double gravity_max_force_error = 0.5;  // m/s^2: windows whose mean force is farther than this from 9.81 are
                                      // skipped (the camera was accelerating)
-  int threads = 0;                   // 0: hardware concurrency. Accepted but unused: the solve runs on one thread
-                                     // so that results are bit-identical (see OptimisePoseGraph). Not in the key
 
   void Describe(OptionVisitor& v);
   // Throws OptionError(field, message) for an unknown choice or a value out of range.
@@ -102,7 +100,7 @@ struct OptimiserSummary {
 //     out), then one solve to function_tolerance.
 // Intermediate solves stop at a relative cost change of 1e-3 (and the GNC ones above loss_scale after
 // 5 iterations); the last solve runs to function_tolerance / max_iterations.
-// Deterministic: the same graph and options give bit-identical poses and costs for any `threads`.
+// Deterministic: the same graph and options give bit-identical poses and costs (one solver thread).
 // Throws OptionError for invalid options; an invalid graph is reported in the summary (ok = false).
 OptimiserSummary OptimisePoseGraph(const OptimiserOptions& options, PoseGraph* graph);
 

@@ -108,7 +108,6 @@ void Run(benchmark::State& state, const std::string& mode, int false_loops) {
   const Synthetic s = MakeGraph(false_loops);
   OptimiserOptions options;
   options.outlier_rejection = mode;
-  options.threads = 2;
   OptimiserSummary summary;
   PoseGraph graph;
   for (auto _ : state) {

@@ -61,6 +61,22 @@ TEST(ConfigTest, AnOpenBoundIsCheckedWhereTheRangeIsWritten) {
   EXPECT_THROW(o.Check(), OptionError) << "Check() applies the same open bound to values set in code";
 }
 
+TEST(ConfigTest, ARetiredKeyIsIgnoredWithAWarningNamingTheLine) {
+  RenamedOpts o;
+  ConfigLoader loader({MakeSection("optimisation", "", &o)});
+  loader.ApplyText("optimisation:\n  turn_deg: 5\n  threads: 4\n", "old.yaml");
+  EXPECT_DOUBLE_EQ(o.turn_deg, 5);
+  ASSERT_EQ(loader.warnings().size(), 1u);
+  EXPECT_NE(loader.warnings()[0].find("old.yaml:3: optimisation.threads is no longer used"), std::string::npos)
+      << loader.warnings()[0];
+  EXPECT_NE(loader.warnings()[0].find("run.threads"), std::string::npos) << loader.warnings()[0];
+  // Only that key: a misspelling of it, or the same key in another section, is still an error.
+  EXPECT_NE(ErrorOf(loader, "optimisation:\n  thread: 4\n").find("unknown key 'optimisation.thread'"),
+            std::string::npos);
+  ConfigLoader other({MakeSection("s", "", &o)});
+  EXPECT_NE(ErrorOf(other, "s:\n  threads: 4\n").find("unknown key 's.threads'"), std::string::npos);
+}
+
 TEST(ConfigTest, AFormerNameIsAcceptedWithAWarningNamingTheLine) {
   RenamedOpts o;
   ConfigLoader loader({MakeSection("s", "", &o)});

@@ -323,8 +323,6 @@ TEST(OptimiserOptions, CheckNamesTheField) {
   EXPECT_EQ(check(o), "outlier_rejection");
   o = OptimiserOptions(), o.prune_rounds = 0;
   EXPECT_EQ(check(o), "prune_rounds");
-  o = OptimiserOptions(), o.threads = -1;
-  EXPECT_EQ(check(o), "threads");
   o = OptimiserOptions(), o.gravity_factors = "always";
   EXPECT_EQ(check(o), "gravity_factors");
   o = OptimiserOptions(), o.gravity_sigma_deg = 0;
@@ -332,11 +330,8 @@ TEST(OptimiserOptions, CheckNamesTheField) {
   o = OptimiserOptions(), o.gravity_window = 0;
   EXPECT_EQ(check(o), "gravity_window");
   const auto names = FieldNames([&](OptionVisitor& v) { o.Describe(v); });
-  EXPECT_EQ(names.size(), 14u);
-  // threads does not change results, so it stays out of the cache key.
+  EXPECT_EQ(names.size(), 13u);
   OptimiserOptions a, b;
-  b.threads = 7;
-  EXPECT_EQ(CanonicalOf(a), CanonicalOf(b));
   b.loss = "huber";
   EXPECT_NE(CanonicalOf(a), CanonicalOf(b));
   // imu_factors changes the graph, so it is in the key.
@@ -478,14 +473,14 @@ TEST(OptimisePoseGraph, WithoutRejectionFalseLoopsDoDamage) {
   EXPECT_GT(PositionRmse(s.graph, s.truth), 0.1);
 }
 
-TEST(OptimisePoseGraph, ResultsDoNotDependOnTheThreadCount) {
+// Run-to-run determinism (the cache relies on it): with several solver threads Ceres's evaluator adds
+// partial costs in a scheduled order and the poses differed in the last bits.
+TEST(OptimisePoseGraph, SolvingTwiceGivesBitIdenticalResults) {
   for (const char* mode : {"switchable", "prune"}) {
     OptimiserOptions o;
     o.outlier_rejection = mode;
     Synthetic one = MakeCircleGraph(3, 20), two = one;
-    o.threads = 1;
     const OptimiserSummary a = OptimisePoseGraph(o, &one.graph);
-    o.threads = 2;
     const OptimiserSummary b = OptimisePoseGraph(o, &two.graph);
     ASSERT_TRUE(a.ok && b.ok);
     for (size_t k = 0; k < one.graph.nodes.size(); ++k)
