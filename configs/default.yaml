@@ -18,7 +18,7 @@
 # office_room, icl_nuim), then an Open3D intrinsic JSON; configs/sensors/ has session.yaml templates.
 # How the run executes (no effect on results or cache keys).
 run:
-  threads: 0                       # worker threads; 0 = one per core
+  threads: 0                       # threads in all; 0 = SLURM_CPUS_PER_TASK if set, else one per core
   log_level: info                  # log verbosity
   evaluate: true                   # evaluate against groundtruth.txt when present
 

@@ -23,7 +23,7 @@ Action AddBatchCommand(CLI::App* app, Logger* log) {
       ->capture_default_str();
   app->add_option("--config", a->config, "YAML config file passed to every run");
   app->add_option("--set", a->options.sets, "override one option for every run: stage.key=value (repeatable)");
-  app->add_option("--threads", a->options.threads, "threads in all, split between the jobs (0 = one per core)")
+  app->add_option("--threads", a->options.threads, "threads in all, split between the jobs (0 = SLURM_CPUS_PER_TASK if set, else one per core)")
       ->capture_default_str();
   app->add_flag("-q,--quiet", a->quiet, "only warnings (failed sessions) and errors");
   app->add_flag("-v,--verbose", a->verbose, "debug output");

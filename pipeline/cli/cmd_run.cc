@@ -41,7 +41,7 @@ Action AddRunCommand(CLI::App* app, Logger* log) {
   app->add_option("--set", args->sets, "override one option: stage.key=value (repeatable)");
   app->add_option("--until", args->until, "stop after this stage");
   app->add_option("--force", args->force, "recompute this stage although cached (repeatable; 'all' = every stage)");
-  app->add_option("--threads", args->threads, "worker threads (0 = one per core); overrides run.threads");
+  app->add_option("--threads", args->threads, "threads in all (0 = SLURM_CPUS_PER_TASK if set, else one per core); overrides run.threads");
   app->add_option("--name", args->name, "run name: outputs go to WORK/runs/NAME (default: the session's folder name)");
   app->add_flag("--print-config", args->print_config, "print the effective configuration and exit");
   app->add_flag("-q,--quiet", args->quiet, "only warnings and errors");

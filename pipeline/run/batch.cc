@@ -127,7 +127,7 @@ BatchSummary RunBatch(const BatchOptions& options, Logger* log) {
         summary.root.string(), root_is_session ? "; it is itself a session: use recon run" : ""));
   const int jobs = std::min<int>(options.jobs, static_cast<int>(sessions.size()));
   const int total_threads =
-      options.threads > 0 ? options.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+      options.threads > 0 ? options.threads : DefaultThreadCount();
   summary.jobs = jobs;
   summary.threads_per_job = std::max(1, total_threads / jobs);
   for (const BatchSession& s : sessions) {

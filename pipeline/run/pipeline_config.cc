@@ -3,7 +3,7 @@
 namespace recon {
 
 void RunOptions::Describe(OptionVisitor& v) {
-  v.Field("threads", &threads, NotInKey(Range(0, 1024)).Doc("worker threads; 0 = one per core"));
+  v.Field("threads", &threads, NotInKey(Range(0, 1024)).Doc("threads in all; 0 = SLURM_CPUS_PER_TASK if set, else one per core"));
   v.Field("log_level", &log_level, NotInKey(OneOf({"debug", "info", "warning", "error"})).Doc("log verbosity"));
   v.Field("evaluate", &evaluate, NotInKey().Doc("evaluate against groundtruth.txt when present"));
 }

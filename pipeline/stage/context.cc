@@ -4,7 +4,12 @@
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
+#include <opencv2/core/utility.hpp>
+
 #include <atomic>
+#include <charconv>
+#include <cstdlib>
+#include <cstring>
 #include <exception>
 #include <mutex>
 #include <thread>
@@ -22,14 +27,37 @@ const tbb::global_control serial_tbb(tbb::global_control::max_allowed_parallelis
 }  // namespace
 #endif
 
+int DefaultThreadCount() {
+  if (const char* slurm = std::getenv("SLURM_CPUS_PER_TASK")) {
+    int n = 0;
+    const char* end = slurm + std::strlen(slurm);
+    const auto [ptr, ec] = std::from_chars(slurm, end, n);
+    if (ec == std::errc() && ptr == end && n > 0) return n;
+  }
+  return static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+}
+
+// The run's own arena for ParallelFor, and two process-wide bounds held while the run lives: TBB's
+// (every tbb::parallel_for anywhere, also one a stage calls outside ParallelFor, which would otherwise
+// use TBB's default arena with a thread per core) and OpenCV's (its parallel_for_ runs on TBB too, in an
+// arena of its own sized by cv::setNumThreads).
+// The bound is declared first so that it is lifted last, after the arena is gone: lifting it while an
+// arena exists makes TBB start workers for that arena at once.
 struct RunContext::Arena {
-  explicit Arena(int n) : arena(n) {}
+  explicit Arena(int n)
+      : bound(tbb::global_control::max_allowed_parallelism, static_cast<size_t>(n)), arena(n),
+        opencv_before(cv::getNumThreads()) {
+    cv::setNumThreads(n);
+  }
+  ~Arena() { cv::setNumThreads(opencv_before); }
+  tbb::global_control bound;
   tbb::task_arena arena;
+  int opencv_before;
 };
 
 RunContext::RunContext(Cache* cache, Logger* log, int threads, std::set<std::string> force)
     : cache_(cache), log_(log), force_(std::move(force)) {
-  threads_ = threads > 0 ? threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  threads_ = threads > 0 ? threads : DefaultThreadCount();
   arena_ = std::make_unique<Arena>(threads_);
 }
 

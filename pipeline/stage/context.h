@@ -28,8 +28,15 @@ inline double SecondsSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
+// The thread count a run takes when none is given (`--threads 0`): SLURM_CPUS_PER_TASK when Slurm sets
+// it (the CPUs the job was allocated, which may be fewer than the node has), else one per core.
+int DefaultThreadCount();
+
 class RunContext {
  public:
+  // `threads` (<= 0: DefaultThreadCount()) bounds every thread the run computes on, while the context
+  // lives: its ParallelFor, any TBB loop a stage runs (inside ParallelFor or not) and OpenCV's own
+  // parallel loops. The bound is process-wide (TBB's global_control), so one process runs one run.
   RunContext(Cache* cache, Logger* log, int threads, std::set<std::string> force);
   ~RunContext();
 

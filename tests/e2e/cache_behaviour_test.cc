@@ -109,13 +109,19 @@ TEST_F(CacheBehaviourTest, UntilStopsAfterTheStage) {
   EXPECT_NE(bad.err.find("--until decod: unknown stage"), std::string::npos) << bad.err;
 }
 
+// 4 threads on a machine with fewer cores too: TBB then runs more threads than cores, and the
+// results must not depend on how they are scheduled.
 TEST_F(CacheBehaviourTest, ResultsDoNotDependOnThreadCount) {
   ASSERT_EQ(Run({"--threads", "1"}).exit_code, 0);
   const auto one = TreeDigest(work_.path() / "cache");
   TempDir other("recon-e2e");
-  const CommandResult r = Recon({"run", session_.string(), "--work", other.path().string(), "--threads", "2", "-q"});
+  const CommandResult r = Recon(
+      {"run", session_.string(), "--work", other.path().string(), "--name", "desk", "--threads", "4", "-q"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_EQ(TreeDigest(other.path() / "cache"), one);
+  for (const char* output : {"trajectory.txt", "mesh.glb", "map.bt"})
+    EXPECT_EQ(ReadFileOrDie(other.path() / "runs" / "desk" / output), ReadFileOrDie(work_.path() / "runs" / "desk" / output))
+        << output;
 }
 
 TEST_F(CacheBehaviourTest, DamagedEntriesAreDetectedRecomputedAndReported) {
