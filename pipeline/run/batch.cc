@@ -104,7 +104,8 @@ int BatchExitCode(const std::vector<SessionResult>& results) {
   return 0;
 }
 
-BatchSummary RunBatch(const BatchOptions& options, Logger* log) {
+BatchSummary PrepareBatch(const BatchOptions& options, int jobs_wanted,
+                          const std::function<int(int jobs)>& threads_per_job, Logger* log, bool write) {
   options.Check();
   PipelineConfig config;  // validated here so that a bad --config/--set fails once, before any run
   const ConfigLoader loader = LoadConfig(&config, options.config, options.sets);
@@ -125,23 +126,73 @@ BatchSummary RunBatch(const BatchOptions& options, Logger* log) {
         "{}: no session folders one or two levels below (expected rgb.txt + depth.txt, or "
         "color/ + depth/){}",
         summary.root.string(), root_is_session ? "; it is itself a session: use recon run" : ""));
-  const int jobs = std::min<int>(options.jobs, static_cast<int>(sessions.size()));
-  const int total_threads =
-      options.threads > 0 ? options.threads : DefaultThreadCount();
+  const int jobs = std::min<int>(jobs_wanted, static_cast<int>(sessions.size()));
   summary.jobs = jobs;
-  summary.threads_per_job = std::max(1, total_threads / jobs);
+  summary.threads_per_job = threads_per_job(jobs);
   for (const BatchSession& s : sessions) {
     SessionResult r;
     r.session = s;
     r.log_file = summary.work / "batch" / "logs" / (s.run_name + ".log");
     summary.results.push_back(r);
   }
-  CreateDirectories(summary.work / "batch" / "logs");
-  WriteBatchSummary(summary);
+  if (write) {
+    CreateDirectories(summary.work / "batch" / "logs");
+    WriteBatchSummary(summary);
+  }
   log->Info("batch: {} session(s) under {}{}; {} at a time, {} thread(s) each; work directory {}", sessions.size(),
             summary.root.string(),
             summary.skipped.empty() ? "" : fmt::format(" ({} folder(s) skipped, see above)", summary.skipped.size()),
             jobs, summary.threads_per_job, summary.work.string());
+  return summary;
+}
+
+std::vector<std::string> SessionRunArgs(const BatchOptions& options, const BatchSummary& summary,
+                                        const SessionResult& r, bool pass_threads) {
+  std::vector<std::string> args = {options.executable.string(), "run", r.session.path.string(), "--work",
+                                   summary.work.string(), "--name", r.session.run_name};
+  if (pass_threads) args.insert(args.end(), {"--threads", std::to_string(summary.threads_per_job)});
+  if (!options.config.empty()) args.insert(args.end(), {"--config", options.config.string()});
+  for (const std::string& s : options.sets) args.insert(args.end(), {"--set", s});
+  return args;
+}
+
+pid_t SpawnSession(const std::vector<std::string>& args, const fs::path& log_file) { return Spawn(args, log_file); }
+
+void CompleteSession(const fs::path& executable, const fs::path& work, int wait_status, double seconds,
+                     SessionResult* result, Logger* log) {
+  SessionResult& r = *result;
+  r.seconds = seconds;
+  if (WIFEXITED(wait_status)) {
+    r.exit_code = WEXITSTATUS(wait_status);
+  } else {
+    r.exit_code = static_cast<int>(ExitCode::kInternal);
+    r.error = fmt::format("killed by signal {} ({})", WTERMSIG(wait_status), strsignal(WTERMSIG(wait_status)));
+  }
+  if (r.exit_code == 0 && !ReadRunOutcome(work / "runs" / r.session.run_name, &r)) {
+    r.exit_code = static_cast<int>(ExitCode::kInternal);
+    r.error = "the run reported success but its run.json is unreadable";
+  }
+  r.status = r.exit_code == 0 ? "ok" : "failed";
+  if (r.status == "failed" && r.error.empty()) r.error = ErrorLine(r.log_file);
+  if (r.status != "ok") return;
+  // The run's report.html for the index; a report that cannot be written is a warning only.
+  fs::path report_log = r.log_file;
+  report_log.replace_extension(".report.log");
+  const pid_t pid = Spawn({executable.string(), "report", (work / "runs" / r.session.run_name).string()}, report_log);
+  int report_status = 0;
+  while (::waitpid(pid, &report_status, 0) < 0 && errno == EINTR) {
+  }
+  if (!WIFEXITED(report_status) || WEXITSTATUS(report_status) != 0)
+    log->Warn("batch: {}: no report.html ({}; log: {})", r.session.run_name, ErrorLine(report_log),
+              report_log.string());
+}
+
+BatchSummary RunBatch(const BatchOptions& options, Logger* log) {
+  const int total_threads = options.threads > 0 ? options.threads : DefaultThreadCount();
+  BatchSummary summary =
+      PrepareBatch(options, options.jobs, [&](int jobs) { return std::max(1, total_threads / jobs); }, log);
+  const size_t n_sessions = summary.results.size();
+  const int jobs = summary.jobs;
 
   struct Child {
     size_t index;
@@ -154,37 +205,11 @@ BatchSummary RunBatch(const BatchOptions& options, Logger* log) {
   size_t next = 0, done = 0, failed = 0;
   auto finish = [&](const Child& c, int status) {
     SessionResult& r = summary.results[c.index];
-    r.seconds = SecondsSince(c.start);
-    if (WIFEXITED(status)) {
-      r.exit_code = WEXITSTATUS(status);
-    } else {
-      r.exit_code = static_cast<int>(ExitCode::kInternal);
-      r.error = fmt::format("killed by signal {} ({})", WTERMSIG(status), strsignal(WTERMSIG(status)));
-    }
-    if (r.exit_code == 0 && !ReadRunOutcome(summary.work / "runs" / r.session.run_name, &r)) {
-      r.exit_code = static_cast<int>(ExitCode::kInternal);
-      r.error = "the run reported success but its run.json is unreadable";
-    }
-    r.status = r.exit_code == 0 ? "ok" : "failed";
-    if (r.status == "failed" && r.error.empty()) r.error = ErrorLine(r.log_file);
-    if (r.status == "ok") {
-      // The run's report.html for the index; a report that cannot be written is a warning only.
-      fs::path report_log = r.log_file;
-      report_log.replace_extension(".report.log");
-      const pid_t pid = Spawn({options.executable.string(), "report",
-                               (summary.work / "runs" / r.session.run_name).string()},
-                              report_log);
-      int report_status = 0;
-      while (::waitpid(pid, &report_status, 0) < 0 && errno == EINTR) {
-      }
-      if (!WIFEXITED(report_status) || WEXITSTATUS(report_status) != 0)
-        log->Warn("batch: {}: no report.html ({}; log: {})", r.session.run_name, ErrorLine(report_log),
-                  report_log.string());
-    }
+    CompleteSession(options.executable, summary.work, status, SecondsSince(c.start), &r, log);
     ++done;
     failed += r.status == "failed";
     const std::string progress =
-        fmt::format("batch [{}/{}{}]", done, sessions.size(), failed ? fmt::format(", {} failed", failed) : "");
+        fmt::format("batch [{}/{}{}]", done, n_sessions, failed ? fmt::format(", {} failed", failed) : "");
     if (r.status == "ok") {
       log->Info("{} {}: ok, {} frames{}, {:.1f} s", progress, r.session.run_name, r.frames.value_or(0),
                 r.ate_rmse_m ? fmt::format(", ATE {:.4f} m", *r.ate_rmse_m) : "", r.seconds);
@@ -195,21 +220,11 @@ BatchSummary RunBatch(const BatchOptions& options, Logger* log) {
     WriteBatchSummary(summary);
   };
 
-  while (next < sessions.size() || !running.empty()) {
-    while (running.size() < static_cast<size_t>(jobs) && next < sessions.size()) {
+  while (next < n_sessions || !running.empty()) {
+    while (running.size() < static_cast<size_t>(jobs) && next < n_sessions) {
       const SessionResult& r = summary.results[next];
-      std::vector<std::string> args = {options.executable.string(),
-                                       "run",
-                                       r.session.path.string(),
-                                       "--work",
-                                       summary.work.string(),
-                                       "--name",
-                                       r.session.run_name,
-                                       "--threads",
-                                       std::to_string(summary.threads_per_job)};
-      if (!options.config.empty()) args.insert(args.end(), {"--config", options.config.string()});
-      for (const std::string& s : options.sets) args.insert(args.end(), {"--set", s});
-      log->Info("batch: start {} ({}/{}): {}", r.session.run_name, next + 1, sessions.size(), r.session.path.string());
+      const std::vector<std::string> args = SessionRunArgs(options, summary, r, true);
+      log->Info("batch: start {} ({}/{}): {}", r.session.run_name, next + 1, n_sessions, r.session.path.string());
       running.push_back({next, Spawn(args, r.log_file), Clock::now()});
       summary.results[next].status = "running";
       ++next;
@@ -233,7 +248,7 @@ BatchSummary RunBatch(const BatchOptions& options, Logger* log) {
       for (const Child& c : running)
         list += fmt::format("{}{} ({:.0f} s)", list.empty() ? "" : ", ", summary.results[c.index].session.run_name,
                             SecondsSince(c.start));
-      log->Info("batch: {}/{} done; running: {}", done, sessions.size(), list);
+      log->Info("batch: {}/{} done; running: {}", done, n_sessions, list);
       last_status = Clock::now();
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(50));

@@ -9,8 +9,10 @@
 #pragma once
 
 #include <filesystem>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <sys/types.h>
 #include <string>
 #include <vector>
 
@@ -96,6 +98,25 @@ int BatchExitCode(const std::vector<SessionResult>& results);
 // runs, with ConfigError). Progress goes to `log`, starting with a warning per skipped folder.
 // Throws InputError when the root holds no session.
 BatchSummary RunBatch(const BatchOptions& options, Logger* log);
+
+// What both engines (this machine's RunBatch, Slurm's array tasks) share.
+// The batch before any session runs: options and config checked (UsageError, ConfigError), sessions
+// found (InputError when none), skipped folders warned about, WORK/batch/logs created and a first
+// summary (every session pending) written unless `write` is false. At most `jobs_wanted` sessions at a
+// time (fewer if there are fewer), each with threads_per_job(that number) threads.
+BatchSummary PrepareBatch(const BatchOptions& options, int jobs_wanted,
+                          const std::function<int(int jobs)>& threads_per_job, Logger* log, bool write = true);
+// The `recon run` command line of one session (with --threads threads_per_job when pass_threads; a
+// Slurm task leaves it out, so the run takes SLURM_CPUS_PER_TASK).
+std::vector<std::string> SessionRunArgs(const BatchOptions& options, const BatchSummary& summary,
+                                        const SessionResult& r, bool pass_threads);
+// Starts args (args[0] a path) with stdout and stderr to log_file, stdin from /dev/null. Throws IoError.
+pid_t SpawnSession(const std::vector<std::string>& args, const std::filesystem::path& log_file);
+// Fills in `result` once its `recon run` child has ended with waitpid status `wait_status` after
+// `seconds`: exit code (1 for a signal, named in the error), status, error line from its log, frames
+// and ATE from its run.json; and writes the run's report.html (a warning on `log` if it cannot).
+void CompleteSession(const std::filesystem::path& executable, const std::filesystem::path& work, int wait_status,
+                     double seconds, SessionResult* result, Logger* log);
 
 // The summary formats, and writing all three (plus nothing else) to WORK/batch/. Throws IoError.
 std::string BatchSummaryCsv(const BatchSummary& summary);
