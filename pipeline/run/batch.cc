@@ -27,8 +27,9 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-// Starts `args` with stdout and stderr going to `log_file` and stdin from /dev/null.
-pid_t Spawn(const std::vector<std::string>& args, const fs::path& log_file) {
+}  // namespace
+
+pid_t SpawnSession(const std::vector<std::string>& args, const fs::path& log_file) {
   posix_spawn_file_actions_t actions;
   posix_spawn_file_actions_init(&actions);
   posix_spawn_file_actions_addopen(&actions, 0, "/dev/null", O_RDONLY, 0);
@@ -43,6 +44,16 @@ pid_t Spawn(const std::vector<std::string>& args, const fs::path& log_file) {
   if (rc != 0) throw IoError(fmt::format("{}: cannot start a child process: {}", args[0], std::strerror(rc)));
   return pid;
 }
+
+int RunLogged(const std::vector<std::string>& args, const fs::path& log_file) {
+  const pid_t pid = SpawnSession(args, log_file);
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  return status;
+}
+
+namespace {
 
 // The child's error line: its last "recon: error: ..." line, else its last line.
 std::string ErrorLine(const fs::path& log_file) {
@@ -156,8 +167,6 @@ std::vector<std::string> SessionRunArgs(const BatchOptions& options, const Batch
   return args;
 }
 
-pid_t SpawnSession(const std::vector<std::string>& args, const fs::path& log_file) { return Spawn(args, log_file); }
-
 void CompleteSession(const fs::path& executable, const fs::path& work, int wait_status, double seconds,
                      SessionResult* result, Logger* log) {
   SessionResult& r = *result;
@@ -178,10 +187,8 @@ void CompleteSession(const fs::path& executable, const fs::path& work, int wait_
   // The run's report.html for the index; a report that cannot be written is a warning only.
   fs::path report_log = r.log_file;
   report_log.replace_extension(".report.log");
-  const pid_t pid = Spawn({executable.string(), "report", (work / "runs" / r.session.run_name).string()}, report_log);
-  int report_status = 0;
-  while (::waitpid(pid, &report_status, 0) < 0 && errno == EINTR) {
-  }
+  const int report_status =
+      RunLogged({executable.string(), "report", (work / "runs" / r.session.run_name).string()}, report_log);
   if (!WIFEXITED(report_status) || WEXITSTATUS(report_status) != 0)
     log->Warn("batch: {}: no report.html ({}; log: {})", r.session.run_name, ErrorLine(report_log),
               report_log.string());
@@ -225,7 +232,7 @@ BatchSummary RunBatch(const BatchOptions& options, Logger* log) {
       const SessionResult& r = summary.results[next];
       const std::vector<std::string> args = SessionRunArgs(options, summary, r, true);
       log->Info("batch: start {} ({}/{}): {}", r.session.run_name, next + 1, n_sessions, r.session.path.string());
-      running.push_back({next, Spawn(args, r.log_file), Clock::now()});
+      running.push_back({next, SpawnSession(args, r.log_file), Clock::now()});
       summary.results[next].status = "running";
       ++next;
     }

@@ -112,6 +112,8 @@ std::vector<std::string> SessionRunArgs(const BatchOptions& options, const Batch
                                         const SessionResult& r, bool pass_threads);
 // Starts args (args[0] a path) with stdout and stderr to log_file, stdin from /dev/null. Throws IoError.
 pid_t SpawnSession(const std::vector<std::string>& args, const std::filesystem::path& log_file);
+// SpawnSession, then waits for the child: its waitpid status.
+int RunLogged(const std::vector<std::string>& args, const std::filesystem::path& log_file);
 // Fills in `result` once its `recon run` child has ended with waitpid status `wait_status` after
 // `seconds`: exit code (1 for a signal, named in the error), status, error line from its log, frames
 // and ATE from its run.json; and writes the run's report.html (a warning on `log` if it cannot).

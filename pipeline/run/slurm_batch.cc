@@ -4,7 +4,6 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include <cerrno>
 #include <chrono>
 #include <cstdlib>
 #include <ctime>
@@ -60,10 +59,7 @@ fs::path FindProgram(const std::string& name) {
 std::string RunSlurmCommand(const std::vector<std::string>& args, const fs::path& out_file) {
   std::vector<std::string> full = args;
   full[0] = FindProgram(args[0]).string();
-  const pid_t pid = SpawnSession(full, out_file);
-  int status = 0;
-  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
-  }
+  const int status = RunLogged(full, out_file);
   std::string out = TryReadFile(out_file).value_or("");
   while (!out.empty() && (out.back() == '\n' || out.back() == '\r')) out.pop_back();
   if (!WIFEXITED(status) || WEXITSTATUS(status) != 0)
@@ -164,15 +160,18 @@ bool ReadResult(const fs::path& file, SessionResult* r) {
   return r->status == "ok" || r->status == "failed";
 }
 
-std::string Script(const std::string& job_name, const fs::path& output, const SlurmOptions& slurm, int cpus,
+// A job script; `session_task`: the array's, which takes --cpus-per-task and --mem (the summary job
+// takes one CPU and the default memory).
+std::string Script(const std::string& job_name, const fs::path& output, const SlurmOptions& slurm, bool session_task,
                    const std::vector<std::string>& command) {
+  const int cpus = session_task ? slurm.cpus_per_task : 1;
   std::string s = "#!/bin/sh\n";
   s += fmt::format("#SBATCH --job-name={}\n", job_name);
   s += fmt::format("#SBATCH --output={}\n", output.string());
   s += fmt::format("#SBATCH --cpus-per-task={}\n", cpus);
   if (!slurm.partition.empty()) s += fmt::format("#SBATCH --partition={}\n", slurm.partition);
   if (!slurm.time.empty()) s += fmt::format("#SBATCH --time={}\n", slurm.time);
-  if (!slurm.mem.empty() && cpus == slurm.cpus_per_task) s += fmt::format("#SBATCH --mem={}\n", slurm.mem);
+  if (!slurm.mem.empty() && session_task) s += fmt::format("#SBATCH --mem={}\n", slurm.mem);
   s += "# Written by recon batch --engine slurm.\n";
   s += "exec " + ShellLine(command) + "\n";
   return s;
@@ -198,9 +197,9 @@ SlurmSubmission SubmitSlurmBatch(const BatchOptions& options, const SlurmOptions
 
   SlurmSubmission sub;
   sub.sessions = summary.results.size();
-  sub.array_script = Script("recon-batch", logs / "slurm-%A_%a.out", slurm, slurm.cpus_per_task,
+  sub.array_script = Script("recon-batch", logs / "slurm-%A_%a.out", slurm, true,
                             {options.executable.string(), "batch", "--slurm-task", plan.string()});
-  sub.summary_script = Script("recon-batch-summary", logs / "slurm-%j-summary.out", slurm, 1,
+  sub.summary_script = Script("recon-batch-summary", logs / "slurm-%j-summary.out", slurm, false,
                               {options.executable.string(), "batch", "--slurm-summary", plan.string()});
   std::string array = fmt::format("--array=0-{}", sub.sessions - 1);
   if (slurm.max_running > 0) array += fmt::format("%{}", slurm.max_running);
@@ -275,10 +274,7 @@ int RunSlurmTask(const fs::path& plan_file, Logger* log) {
   SessionResult& r = plan.summary.results[static_cast<size_t>(index)];
   log->Info("batch task {}: {} ({})", index, r.session.run_name, r.session.path.string());
   const auto start = std::chrono::steady_clock::now();
-  const pid_t pid = SpawnSession(SessionRunArgs(plan.options, plan.summary, r, false), r.log_file);
-  int status = 0;
-  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
-  }
+  const int status = RunLogged(SessionRunArgs(plan.options, plan.summary, r, false), r.log_file);
   CompleteSession(plan.options.executable, plan.summary.work, status, SecondsSince(start), &r, log);
   WriteFileAtomic(ResultFile(plan.summary.work, r.session.run_name), ResultJson(r).dump(1) + "\n");
   if (r.status == "ok")
