@@ -1,6 +1,10 @@
 #include <CLI/CLI.hpp>
 
+#include <fmt/format.h>
+
 #include <cstdio>
+#include <limits>
+#include <stdexcept>
 
 #include "pipeline/cli/commands.h"
 #include "pipeline/core/error.h"
@@ -16,6 +20,7 @@ struct RunArgs {
   std::string work = "recon_work";
   std::vector<std::string> sets;
   std::string until;
+  std::string frames, pairs;
   std::vector<std::string> force;
   int threads = -1;
   std::string name;
@@ -31,6 +36,28 @@ LogLevel ParseLevel(const std::string& s) {
   return LogLevel::kInfo;
 }
 
+// "A:B" (frames A to B-1) or "A:" (A to the end); UsageError naming the flag otherwise.
+FrameRange ParseRange(const std::string& text, const char* flag) {
+  const auto number = [&](const std::string& part, size_t* out) {
+    if (part.empty() || part.find_first_not_of("0123456789") != std::string::npos) return false;
+    try {
+      *out = std::stoull(part);
+    } catch (const std::exception&) {
+      return false;
+    }
+    return true;
+  };
+  const size_t colon = text.find(':');
+  FrameRange r{0, std::numeric_limits<size_t>::max()};
+  const bool ok = colon != std::string::npos && number(text.substr(0, colon), &r.first) &&
+                  (colon + 1 == text.size() || number(text.substr(colon + 1), &r.end));
+  if (!ok)
+    throw UsageError(fmt::format("{} {}: expected A:B, session frames A to B-1 counted from 0 (e.g. 0:500), or A: "
+                                 "for A to the end",
+                                 flag, text));
+  return r;
+}
+
 }  // namespace
 
 Action AddRunCommand(CLI::App* app, Logger* log) {
@@ -40,6 +67,12 @@ Action AddRunCommand(CLI::App* app, Logger* log) {
   app->add_option("--work", args->work, "work directory holding cache/ and runs/")->capture_default_str();
   app->add_option("--set", args->sets, "override one option: stage.key=value (repeatable)");
   app->add_option("--until", args->until, "stop after this stage");
+  app->add_option("--frames", args->frames,
+                  "A:B: one shard of a long session: the per-frame stages (decode to features_3d, or up to --until) "
+                  "on frames A to B-1 only, into the shared cache, where a full run then finds them");
+  app->add_option("--pairs", args->pairs,
+                  "A:B: one shard of registration: the pairs ending in frames A to B-1 (needs "
+                  "registration.prediction=none; each predicted pair depends on the ones before it)");
   app->add_option("--force", args->force, "recompute this stage although cached (repeatable; 'all' = every stage)");
   app->add_option("--threads", args->threads, "threads in all (0 = SLURM_CPUS_PER_TASK if set, else one per core); overrides run.threads");
   app->add_option("--name", args->name, "run name: outputs go to WORK/runs/NAME (default: the session's folder name)");
@@ -63,6 +96,8 @@ Action AddRunCommand(CLI::App* app, Logger* log) {
     req.work_dir = args->work;
     req.name = args->name;
     req.until = args->until;
+    if (!args->frames.empty()) req.frames = ParseRange(args->frames, "--frames");
+    if (!args->pairs.empty()) req.pairs = ParseRange(args->pairs, "--pairs");
     req.force.insert(args->force.begin(), args->force.end());
     const RunResult result = RunPipeline(req, config, loader, log);
     std::printf("%s\n", (result.run_dir / "run.json").string().c_str());

@@ -94,6 +94,7 @@ struct RunManifest {
   nlohmann::json metrics_odometry;  // the same for the odometry-only trajectory
   nlohmann::json metrics_pose_graph;  // and for the pose graph's alone (when bundle adjustment ran)
   nlohmann::json stage_sections;    // stage -> the config sections in its cache keys
+  nlohmann::json shard;             // a shard's run only: {"frames": [A, B]} or {"pairs": [A, B]}
 
   // The first record of stage `name`, or nullptr.
   const StageRecord* Stage(const std::string& name) const;

@@ -99,6 +99,80 @@ void Evaluate(const SessionInfo& session, const std::vector<StampedPose>& trajec
   }
 }
 
+// The stages a shard may run: those before the first one that needs pairs of frames or the whole
+// session (decode, depth_filter, features, features_3d), and for --pairs that first one (registration).
+struct ShardPlan {
+  std::optional<FrameRange> decode_range;
+  std::optional<FrameRange> pairs;
+  std::string until;
+  std::string name_suffix;
+  nlohmann::json manifest;
+};
+
+std::string StageList(const StageTable& stages, size_t end) {
+  std::string list;
+  for (size_t i = 0; i < end && i < stages.size(); ++i) list += (list.empty() ? "" : ", ") + stages[i].decl.name;
+  return list;
+}
+
+FrameRange CheckRange(const FrameRange& r, size_t frames, const char* flag) {
+  if (r.first >= r.end)
+    throw UsageError(fmt::format("{} {}:{}: the range is empty (A:B means frames A to B-1)", flag, r.first, r.end));
+  if (r.first >= frames)
+    throw UsageError(
+        fmt::format("{} {}:{}: the session has {} frames (0 to {})", flag, r.first, r.end, frames, frames - 1));
+  return {r.first, std::min(r.end, frames)};
+}
+
+std::optional<ShardPlan> PlanShard(const RunRequest& req, const StageTable& stages, const SessionInfo& session,
+                                   const PipelineConfig& cfg) {
+  const size_t frames = session.frames.size();
+  if (!req.frames && !req.pairs) return std::nullopt;
+  if (req.frames && req.pairs)
+    throw UsageError("--frames and --pairs cannot be combined (--pairs runs the per-frame stages on the frames its "
+                     "pairs need)");
+  size_t per_frame_end = stages.size();  // the first stage with pairs or the session as items
+  for (size_t i = 0; i < stages.size(); ++i)
+    if (stages[i].decl.granularity == Granularity::kPair || stages[i].decl.granularity == Granularity::kSession) {
+      per_frame_end = i;
+      break;
+    }
+  size_t until = stages.size();
+  for (size_t i = 0; i < stages.size(); ++i)
+    if (stages[i].decl.name == req.until) until = i;
+  ShardPlan p;
+  p.until = req.until;
+  if (req.frames) {
+    if (per_frame_end == 0) throw UsageError("--frames: this pipeline has no per-frame stage");
+    if (req.until.empty()) {  // all the per-frame stages
+      until = per_frame_end - 1;
+      p.until = stages[until].decl.name;
+    }
+    if (until >= per_frame_end)
+      throw UsageError(fmt::format("--frames runs per-frame stages only: --until must be one of {} (the stages after "
+                                   "them need the whole session)",
+                                   StageList(stages, per_frame_end)));
+    p.decode_range = CheckRange(*req.frames, frames, "--frames");
+    p.name_suffix = fmt::format(".frames-{}-{}", p.decode_range->first, p.decode_range->end);
+    p.manifest = {{"frames", {p.decode_range->first, p.decode_range->end}}};
+  } else {
+    if (per_frame_end >= stages.size() || stages[per_frame_end].decl.granularity != Granularity::kPair)
+      throw UsageError("--pairs: this pipeline has no stage of frame pairs");
+    const std::string& pair_stage = stages[per_frame_end].decl.name;
+    if (!req.until.empty() && until != per_frame_end)
+      throw UsageError(fmt::format("--pairs runs up to {} (--until {} or no --until)", pair_stage, pair_stage));
+    p.until = pair_stage;
+    // Checked before any work (RunPairs checks it again).
+    if (const auto why = RegistrationStage::WhyNotPairwise(cfg.registration, session)) throw UsageError("--pairs: " + *why);
+    p.pairs = CheckRange(*req.pairs, frames, "--pairs");
+    // A pair reaches back to its earlier frame, a second neighbour two frames.
+    p.decode_range = FrameRange{p.pairs->first >= 2 ? p.pairs->first - 2 : 0, p.pairs->end};
+    p.name_suffix = fmt::format(".pairs-{}-{}", p.pairs->first, p.pairs->end);
+    p.manifest = {{"pairs", {p.pairs->first, p.pairs->end}}};
+  }
+  return p;
+}
+
 }  // namespace
 
 RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const ConfigLoader& loader, Logger* log) {
@@ -117,7 +191,9 @@ RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const Co
   StageResults results;
   results.session = ReadSession(req.session, cfg.decode);
   const SessionInfo& session = results.session;
-  const std::string name = req.name.empty() ? session.name : req.name;
+  const std::optional<ShardPlan> shard = PlanShard(req, stages, session, cfg);
+  const std::string until = shard ? shard->until : req.until;
+  const std::string name = !req.name.empty() ? req.name : session.name + (shard ? shard->name_suffix : "");
   CheckRunName(name);
 
   Cache cache(req.work_dir / "cache", log);
@@ -131,11 +207,18 @@ RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const Co
   result.run_dir = folder.final_dir();
   nlohmann::json& m = result.manifest;
   m = {{"recon_version", kReconVersion}, {"run", name}, {"started", NowIso8601()}, {"status", "running"},
-       {"threads", ctx.threads()}, {"until", req.until}, {"config", loader.ToJson()},
+       {"threads", ctx.threads()}, {"until", until}, {"config", loader.ToJson()},
        {"work_dir", std::filesystem::absolute(req.work_dir).lexically_normal().string()},
        {"stage_sections", StageSectionsOf(stages)}};
   log->Info("session {} ({} format, {} frames; intrinsics from {})", session.dir.string(), session.format,
             session.frames.size(), session.intrinsics_source);
+  if (shard) {
+    m["shard"] = shard->manifest;
+    if (shard->pairs)
+      log->Info("shard: pairs ending in frames {} to {}, up to {}", shard->pairs->first, shard->pairs->end - 1, until);
+    else
+      log->Info("shard: frames {} to {}, up to {}", shard->decode_range->first, shard->decode_range->end - 1, until);
+  }
 
   // A failed run becomes runs/NAME.failed (run.failed.json and what it produced); runs/NAME, the last
   // complete run, is not touched.
@@ -169,9 +252,9 @@ RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const Co
   // last trajectory stage that runs).
   size_t last = stages.size() - 1;
   for (size_t i = 0; i < stages.size(); ++i)
-    if (stages[i].decl.name == req.until) last = i;
-  size_t evaluate_after = stages.size();
-  for (size_t i = 0; i <= last; ++i)
+    if (stages[i].decl.name == until) last = i;
+  size_t evaluate_after = stages.size();  // (a shard has no trajectory)
+  for (size_t i = 0; i <= last && !shard; ++i)
     if (stages[i].trajectory) evaluate_after = i;
   // The stage under way, for the failure record.
   std::string stage = stages.front().decl.name;
@@ -186,7 +269,8 @@ RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const Co
   };
 
   try {
-    StageStep step{ctx, cfg, results, out, m};
+    StageStep step{ctx, cfg, results, out, m, shard ? shard->decode_range : std::nullopt,
+                   shard ? shard->pairs : std::nullopt};
     for (size_t i = 0; i <= last; ++i) {
       stage = stages[i].decl.name;
       stages[i].run(step);

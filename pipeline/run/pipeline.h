@@ -4,12 +4,14 @@
 #include <nlohmann/json.hpp>
 
 #include <filesystem>
+#include <optional>
 #include <set>
 #include <string>
 #include <vector>
 
 #include "pipeline/core/log.h"
 #include "pipeline/run/pipeline_config.h"
+#include "pipeline/stage/context.h"
 
 namespace recon {
 
@@ -20,6 +22,14 @@ struct RunRequest {
   std::string name;                           // run name; default: the session folder's name
   std::string until;                          // last stage to run; empty = all
   std::set<std::string> force;                // stages to recompute although cached ("all" = every stage)
+  // One shard of a session's work, to fill a shared cache from several processes or machines; a full
+  // run of the session then finds those entries. `frames`: the per-frame stages (up to `until`, which
+  // must be one of them; all of them when `until` is empty) on those session frames. `pairs`: registration of the pairs whose later
+  // frame is in the range (and the per-frame stages on the frames they need), `until` registration.
+  // An end past the session's last frame means "to the end". The run is named <session>.frames-A-B
+  // (or .pairs-A-B) unless `name` is given.
+  std::optional<FrameRange> frames;
+  std::optional<FrameRange> pairs;
 };
 
 struct PipelineStage;  // pipeline/run/stage_table.h

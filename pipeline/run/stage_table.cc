@@ -32,7 +32,7 @@ nlohmann::json SessionToJson(const SessionInfo& s, const Intrinsics& decoded) {
 
 void StepDecode(StageStep& s) {
   StageResults& r = s.results;
-  r.decode = std::make_unique<DecodeStage>(&s.ctx, r.session, s.config.decode);
+  r.decode = std::make_unique<DecodeStage>(&s.ctx, r.session, s.config.decode, s.decode_range);
   r.decode->Run();
   s.manifest["session"] = SessionToJson(r.session, r.decode->intrinsics());
   s.manifest["frames_used"] = r.decode->good_frames().size();
@@ -65,14 +65,21 @@ void StepFeatures3d(StageStep& s) {
 void StepRegister(StageStep& s) {
   StageResults& r = s.results;
   const PipelineConfig& c = s.config;
-  r.registration = RegistrationStage(&s.ctx, {r.session, *r.features, *r.features_3d},
-                                     {c.registration, c.matching, c.ransac, c.global, c.icp, c.fusion})
-                       .Run();
+  RegistrationStage stage(&s.ctx, {r.session, *r.features, *r.features_3d},
+                          {c.registration, c.matching, c.ransac, c.global, c.icp, c.fusion});
   CreateDirectories(s.run_dir);
+  nlohmann::json list = nlohmann::json::array();
+  if (s.pairs) {  // a shard: its pairs, no chain
+    r.registration = stage.RunPairs(s.pairs->first, s.pairs->end);
+    for (const Edge& e : r.registration->edges) list.push_back(EdgeToJson(e));
+    WriteFileAtomic(s.run_dir / "edges.json", list.dump(1) + "\n");
+    s.manifest["outputs"]["edges"] = "edges.json";
+    return;
+  }
+  r.registration = stage.Run();
   const std::string trajectory = FormatTumTrajectory(r.registration->trajectory);
   WriteFileAtomic(s.run_dir / "trajectory.txt", trajectory);
   WriteFileAtomic(s.run_dir / "odometry.txt", trajectory);
-  nlohmann::json list = nlohmann::json::array();
   for (const Edge& e : r.registration->edges) list.push_back(EdgeToJson(e));
   WriteFileAtomic(s.run_dir / "edges.json", list.dump(1) + "\n");
   s.manifest["outputs"]["odometry"] = "odometry.txt";

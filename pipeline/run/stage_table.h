@@ -60,6 +60,8 @@ struct StageStep {
   StageResults& results;
   const std::filesystem::path& run_dir;  // the run's (staging) folder, for the stage's output files
   nlohmann::json& manifest;              // run.json being written: "outputs", "session", ...
+  std::optional<FrameRange> decode_range;  // a shard: the frames decoded (and so every per-frame stage's)
+  std::optional<FrameRange> pairs;         // a shard: registration of these pairs only (RunPairs)
 };
 
 struct PipelineStage {

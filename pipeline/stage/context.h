@@ -20,6 +20,13 @@
 
 namespace recon {
 
+// Session frames [first, end) (indices into SessionInfo::frames): one shard of a session's work
+// (`recon run --frames A:B`, `--pairs A:B`).
+struct FrameRange {
+  size_t first = 0;
+  size_t end = 0;
+};
+
 // Statistics of one stage in one run: exactly its record in run.json "stages" (pipeline/manifest).
 using StageStats = StageRecord;
 

@@ -2,6 +2,9 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
+#include <stdexcept>
+
 #include "pipeline/core/error.h"
 #include "pipeline/core/image_io.h"
 
@@ -46,9 +49,12 @@ DecodedFrame LoadFrame(const CacheEntry& e) {
 
 }  // namespace
 
-DecodeStage::DecodeStage(RunContext* ctx, const SessionInfo& session, const DecodeOptions& options)
+DecodeStage::DecodeStage(RunContext* ctx, const SessionInfo& session, const DecodeOptions& options,
+                         std::optional<FrameRange> range)
     : session_(&session), options_(options), decoder_(session, options), ctx_(ctx) {
-  const size_t n = session.frames.size();
+  const size_t all = session.frames.size();
+  first_ = range ? std::min(range->first, all) : 0;
+  const size_t n = (range ? std::max(first_, std::min(range->end, all)) : all) - first_;
   ItemStageDef<DecodedFrame> def;
   def.stage = kName;
   def.version = kVersion;
@@ -59,7 +65,8 @@ DecodeStage::DecodeStage(RunContext* ctx, const SessionInfo& session, const Deco
   const bool undistorts = options.undistort && session.intrinsics.HasDistortion();
   const std::string camera = undistorts ? CameraText(session.intrinsics)
                                         : fmt::format("{}x{}", session.intrinsics.width, session.intrinsics.height);
-  ctx->ParallelFor(n, [&](size_t i) {
+  ctx->ParallelFor(n, [&](size_t item) {
+    const size_t i = first_ + item;
     const FrameTimer timer(ctx, kName, i);
     const FrameRecord& f = session.frames[i];
     // What one frame's decoding depends on: its two files' content and how they are interpreted.
@@ -75,11 +82,11 @@ DecodeStage::DecodeStage(RunContext* ctx, const SessionInfo& session, const Deco
         b.Value(std::string(name) + "_unreadable", rel);  // compute() reports it
       }
     }
-    def.keys[i] = MakeKey(b);
-    def.labels[i] = fmt::format("frame {} ({})", i, f.rgb);
-    def.frames[i] = i;
+    def.keys[item] = MakeKey(b);
+    def.labels[item] = fmt::format("frame {} ({})", i, f.rgb);
+    def.frames[item] = i;
   });
-  def.compute = [this](size_t i) { return decoder_.Decode(session_->frames[i]); };
+  def.compute = [this](size_t item) { return decoder_.Decode(session_->frames[first_ + item]); };
   def.save = [scale = session.depth_scale](const DecodedFrame& f, EntryWriter* w) { SaveFrame(f, scale, w); };
   def.load = LoadFrame;
   items_ = std::make_unique<ItemStage<DecodedFrame>>(ctx, std::move(def));
@@ -91,8 +98,8 @@ void DecodeStage::Run() {
   skipped_.clear();
   std::vector<StageStats::Failure> failures;
   for (size_t i = 0; i < size(); ++i) {
-    if (items_->ok(i)) good_.push_back(i);
-    else failures.push_back({i, items_->label(i), *items_->failure(i)});
+    if (items_->ok(i)) good_.push_back(first_ + i);
+    else failures.push_back({first_ + i, items_->label(i), *items_->failure(i)});
   }
   if (failures.empty()) return;
   if (options_.on_bad_frame == "fail") {
@@ -102,16 +109,24 @@ void DecodeStage::Run() {
   }
   for (const auto& f : failures) ctx_->log().Warn("skipping {}: {}", f.label, f.reason);
   skipped_ = failures;
-  if (good_.size() < 2)
+  // (A shard may hold one frame; a session needs two.)
+  if (good_.size() < 2 && size() == session_->frames.size())
     throw InputError(fmt::format("{}: only {} frame(s) could be decoded", session_->dir.string(), good_.size()));
 }
 
+size_t DecodeStage::Item(size_t frame) const {
+  if (frame < first_ || frame - first_ >= size())
+    throw std::logic_error(fmt::format("decode: frame {} is outside the frames decoded ({} to {})", frame, first_,
+                                       first_ + size()));
+  return frame - first_;
+}
+
 cv::Mat DecodeStage::Depth(size_t frame) const {
-  return items_->GetPart<cv::Mat>(frame, LoadDepth, [](const DecodedFrame& f) { return f.depth; });
+  return items_->GetPart<cv::Mat>(Item(frame), LoadDepth, [](const DecodedFrame& f) { return f.depth; });
 }
 
 cv::Mat DecodeStage::Colour(size_t frame) const {
-  return items_->GetPart<cv::Mat>(frame, LoadColour, [](const DecodedFrame& f) { return f.colour; });
+  return items_->GetPart<cv::Mat>(Item(frame), LoadColour, [](const DecodedFrame& f) { return f.colour; });
 }
 
 }  // namespace recon

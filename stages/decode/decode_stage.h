@@ -2,7 +2,9 @@
 // zstd-compressed image blob).
 #pragma once
 
+#include <cstddef>
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include "pipeline/stage/item_stage.h"
@@ -18,7 +20,9 @@ class DecodeStage {
   static constexpr int kVersion = 3;
 
   // Computes the frame keys: content hashes of each frame's files plus what decoding depends on.
-  DecodeStage(RunContext* ctx, const SessionInfo& session, const DecodeOptions& options);
+  // With `range`, only those frames are keyed and decoded: the frames of one shard.
+  DecodeStage(RunContext* ctx, const SessionInfo& session, const DecodeOptions& options,
+              std::optional<FrameRange> range = std::nullopt);
 
   // Decodes or verifies every frame. Undecodable frames are failures of this stage; with
   // on_bad_frame = fail the first one is thrown as an InputError, with skip they are reported.
@@ -30,18 +34,27 @@ class DecodeStage {
   const std::vector<size_t>& good_frames() const { return good_; }
   // Skipped frames with the reason (empty unless on_bad_frame = skip).
   const std::vector<StageStats::Failure>& skipped() const { return skipped_; }
+  // What good_frames()[0] is counted as among the whole session's good frames, for the stages that
+  // take every k-th one: 0, or a shard's first frame (assuming the frames before it decode; when
+  // one does not, the shard's selection is off by one and the full run computes the difference).
+  size_t good_index_offset() const { return first_; }
 
+  // Frames keyed (the session's, or the shard's).
   size_t size() const { return items_->size(); }
-  const Digest& key(size_t frame) const { return items_->key(frame); }
-  DecodedFrame Get(size_t frame) const { return items_->Get(frame); }
+  const Digest& key(size_t frame) const { return items_->key(Item(frame)); }
+  DecodedFrame Get(size_t frame) const { return items_->Get(Item(frame)); }
   // Depth only (skips decoding the colour image).
   cv::Mat Depth(size_t frame) const;
   // Colour only (skips decoding the depth image).
   cv::Mat Colour(size_t frame) const;
 
  private:
+  // The item of session frame `frame`; std::logic_error outside the range.
+  size_t Item(size_t frame) const;
+
   const SessionInfo* session_;
   DecodeOptions options_;
+  size_t first_ = 0;  // session frame of item 0
   FrameDecoder decoder_;
   RunContext* ctx_;
   std::unique_ptr<ItemStage<DecodedFrame>> items_;

@@ -20,7 +20,10 @@ CloudStage::CloudStage(RunContext* ctx, const FrameInputs& in, const CloudStageC
   const std::string canonical = CanonicalOf(options);
   const std::string camera = IntrinsicsKeyText(decode.intrinsics());
   const auto& good = decode.good_frames();
-  for (size_t k = 0; enabled && k < good.size(); k += static_cast<size_t>(options.every)) {
+  // Every k-th of the session's good frames (a shard starts counting where its first frame would be).
+  const size_t every = static_cast<size_t>(options.every);
+  const size_t first = (every - decode.good_index_offset() % every) % every;
+  for (size_t k = first; enabled && k < good.size(); k += every) {
     const size_t frame = good[k];
     item_of_frame_[frame] = def.keys.size();
     frames_.push_back(frame);

@@ -87,9 +87,7 @@ RegistrationStage::RegistrationStage(RunContext* ctx, const RegistrationInputs& 
   if (options.prediction == "imu" && session.imu.empty())
     throw ConfigError("registration.prediction is 'imu' but the session has no IMU data (" + session.dir.string() + ")");
   use_imu_ = !session.imu.empty() && (options.prediction == "imu" || options.prediction == "auto");
-  // Without a gyro (no IMU, or TUM's accelerometer only) the IMU gives no relative pose (preintegration.h):
-  // `vote` then votes 2D against 3D alone, and `auto` leaves such sessions to CombineEstimates (docs/imu.md).
-  fuse_ = options.fusion == "vote" || (options.fusion == "auto" && !session.imu.empty() && session.imu_has_gyro);
+  fuse_ = Fuses(options, session);
   if (fuse_) {
     fusion_.imu.Check();
     fusion_.calibration.Check();
@@ -361,6 +359,54 @@ void RegistrationStage::RunFused(SequentialStats* stats) {
     MakeRigid(&vision[k]);
     imu_odometry_->AddFrame(time(k), poses_[k], vision[k], trusted, *imu_used);
   }
+}
+
+std::optional<std::string> RegistrationStage::WhyNotPairwise(const RegistrationOptions& options,
+                                                              const SessionInfo& session) {
+  // With a prediction, pair (k-1, k) is matched in the window its prediction opens, and the prediction
+  // comes from the pairs before it (constant velocity, or the IMU chain): the pair's key and result
+  // depend on the whole chain up to it, so a shard could not compute the pairs the full run uses.
+  if (options.prediction != "none")
+    return fmt::format("registration.prediction is {}: each pair's matching window is predicted from the pairs "
+                       "before it, so pairs cannot be registered apart; set registration.prediction=none, or leave "
+                       "registration to the full run",
+                       options.prediction);
+  if (Fuses(options, session))
+    return std::string("the session's registration fuses the IMU (registration.fusion), which carries state from "
+                       "pair to pair; set registration.fusion=none, or leave registration to the full run");
+  return std::nullopt;
+}
+
+bool RegistrationStage::Fuses(const RegistrationOptions& options, const SessionInfo& session) {
+  // Without a gyro (no IMU, or TUM's accelerometer only) the IMU gives no relative pose (preintegration.h):
+  // `vote` then votes 2D against 3D alone, and `auto` leaves such sessions to CombineEstimates (docs/imu.md).
+  return options.fusion == "vote" || (options.fusion == "auto" && !session.imu.empty() && session.imu_has_gyro);
+}
+
+Odometry RegistrationStage::RunPairs(size_t first, size_t end) {
+  if (const auto why = WhyNotPairwise(options_, *session_)) throw UsageError("--pairs: " + *why);
+  const auto start = std::chrono::steady_clock::now();
+  SequentialStats stats(ctx_, kName, kVersion);
+  const auto& frames = features_->frames();
+  edges_.clear();
+  failed_ = 0;
+  for (size_t k = 1; k < frames.size(); ++k) {
+    if (frames[k] < first || frames[k] >= end) continue;
+    const Edge edge = Pair(k - 1, k, std::nullopt, &stats);
+    edges_.push_back(edge);
+    failed_ += !edge.ok;
+    if (k >= 2 && (options_.second_neighbour == "always" || (options_.second_neighbour == "on_failure" && !edge.ok)))
+      edges_.push_back(Pair(k - 2, k, std::nullopt, &stats));
+  }
+  stats.Finish(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+  StageStats& s = ctx_->Stats(kName);
+  std::lock_guard<std::mutex> lock(ctx_->stats_mutex());
+  s.failed = failed_;
+  s.summary = {{"pairs", edges_.size()}, {"consecutive_failed", failed_}, {"shard", {{"first", first}, {"end", end}}}};
+  Odometry out;
+  out.edges = edges_;
+  out.frames = frames;
+  return out;
 }
 
 Odometry RegistrationStage::Run() {

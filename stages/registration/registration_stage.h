@@ -116,6 +116,16 @@ class RegistrationStage {
   // Registers every consecutive pair (and the second neighbours asked for), in order.
   Odometry Run();
 
+  // One shard's pairs (`recon run --pairs A:B`): the consecutive pairs (and second neighbours) whose
+  // later frame is a session frame in [first, end), each registered and cached as Run() would, without
+  // the chain (the result has edges only). Possible only when no pair depends on the chain before it:
+  // registration.prediction none and no IMU fusion; otherwise a UsageError says why.
+  Odometry RunPairs(size_t first, size_t end);
+  // Why the pairs of `session` cannot be registered apart with `options` (RunPairs), or nullopt.
+  static std::optional<std::string> WhyNotPairwise(const RegistrationOptions& options, const SessionInfo& session);
+  // Whether the registration fuses the IMU (registration.fusion vote, or auto with a gyro).
+  static bool Fuses(const RegistrationOptions& options, const SessionInfo& session);
+
  private:
   std::optional<PosePrediction> Predict(size_t from, size_t to) const;
   Edge Pair(size_t a, size_t b, const std::optional<PosePrediction>& prediction, class SequentialStats* stats);
