@@ -16,7 +16,8 @@ Action AddBatchCommand(CLI::App* app, Logger* log) {
   struct Args {
     BatchOptions options;
     SlurmOptions slurm;
-    std::string root, work = "recon_work", config, engine = "local", slurm_task, slurm_summary;
+    KubernetesOptions k8s;
+    std::string root, work = "recon_work", config, engine = "local", slurm_task, slurm_summary, slurm_shard;
     bool quiet = false, verbose = false;
   };
   auto a = std::make_shared<Args>();
@@ -30,7 +31,7 @@ Action AddBatchCommand(CLI::App* app, Logger* log) {
                   "threads in all, split between the jobs (0 = SLURM_CPUS_PER_TASK if set, else one per core)")
       ->capture_default_str();
   app->add_option("--engine", a->engine, "local: runs here, --jobs at a time; slurm: a Slurm job array")
-      ->check(CLI::IsMember({"local", "slurm"}))
+      ->check(CLI::IsMember({"local", "slurm", "kubernetes"}))
       ->capture_default_str();
   const std::string slurm = "Slurm (--engine slurm)";
   app->add_option("--partition", a->slurm.partition, "partition of the jobs (default: the cluster's)")->group(slurm);
@@ -48,9 +49,27 @@ Action AddBatchCommand(CLI::App* app, Logger* log) {
   app->add_flag("--dry-run", a->slurm.dry_run, "print the job scripts and sbatch commands; submit nothing")
       ->group(slurm);
   app->add_flag("--wait", a->slurm.wait, "wait for the summary job; exit with the batch's exit code")->group(slurm);
+  app->add_option("--shard-frames", a->slurm.shard_frames,
+                  "sessions longer than N frames: their per-frame stages first, in shard tasks of N frames "
+                  "(0: off)")
+      ->check(CLI::NonNegativeNumber)
+      ->group(slurm);
   // What the jobs run (hidden): one array task, and the summary.
-  app->add_option("--slurm-task", a->slurm_task)->group("");
-  app->add_option("--slurm-summary", a->slurm_summary)->group("");
+  const std::string k8s = "Kubernetes (--engine kubernetes; also --cpus-per-task, --mem, --max-running, --shard-frames)";
+  app->add_option("--image", a->k8s.image, "container image with recon (required)")->group(k8s);
+  app->add_option("--volume-claim", a->k8s.volume_claim, "PersistentVolumeClaim holding ROOT and WORK (required)")
+      ->group(k8s);
+  app->add_option("--mount-path", a->k8s.mount_path,
+                  "where the pods mount it: the path under which this machine sees ROOT and WORK (default: their "
+                  "common parent)")
+      ->group(k8s);
+  app->add_option("--recon-path", a->k8s.recon_path, "recon inside the image")->capture_default_str()->group(k8s);
+  app->add_option("--job-name", a->k8s.job_name, "prefix of the Jobs' names (default: recon-<hash of WORK>)")
+      ->group(k8s);
+  // What the tasks run (the index from SLURM_ARRAY_TASK_ID or JOB_COMPLETION_INDEX).
+  app->add_option("--task,--slurm-task", a->slurm_task)->group("");
+  app->add_option("--summary-task,--slurm-summary", a->slurm_summary)->group("");
+  app->add_option("--shard-task,--slurm-shard", a->slurm_shard)->group("");
   app->add_flag("-q,--quiet", a->quiet, "only warnings (failed sessions) and errors");
   app->add_flag("-v,--verbose", a->verbose, "debug output");
   app->footer(
@@ -64,13 +83,19 @@ Action AddBatchCommand(CLI::App* app, Logger* log) {
       "order (2 config, 3 bad input, 4 I/O, 1 internal error or crash); 2 bad flags or config (before any session "
       "runs); 3 ROOT missing or holding no session.\n"
       "--engine slurm submits one array task per session (sbatch --array=0-(N-1)%K) and a summary job after them "
-      "(afterany) that writes the same summary; WORK must be on a filesystem every node sees. It prints the job ids; "
+      "(afterany) that writes the same summary; WORK must be on a filesystem every node sees. With --shard-frames N, "
+      "sessions longer than N frames are first split into shard tasks of N frames (their per-frame stages, and "
+      "registration pairs when registration.prediction=none), an array job the session tasks wait for. It prints the job ids; "
       "with --wait it exits with the batch's exit code, else 0 once submitted (4 when sbatch is missing or refuses). "
-      "Resubmitting the same command resumes from the cache.");
+      "Resubmitting the same command resumes from the cache.\n"
+      "--engine kubernetes writes the same plan as Kubernetes Indexed Jobs (JOB_COMPLETION_INDEX picks the session; "
+      "a pod failure policy does not retry exit codes 2 and 3) to WORK/batch/kubernetes/, with a submit.sh that "
+      "applies them in order with kubectl; ROOT and WORK must be on the --volume-claim (docs/cluster.md).");
   return [a, log]() {
     log->SetLevel(a->quiet ? LogLevel::kWarn : a->verbose ? LogLevel::kDebug : LogLevel::kInfo);
     if (!a->slurm_task.empty()) return RunSlurmTask(a->slurm_task, log);
     if (!a->slurm_summary.empty()) return RunSlurmSummary(a->slurm_summary, log);
+    if (!a->slurm_shard.empty()) return RunSlurmShard(a->slurm_shard, log);
     if (a->root.empty()) throw UsageError("batch: ROOT is required (the folder whose sessions are run)");
     BatchOptions options = a->options;
     options.root = a->root;
@@ -84,6 +109,7 @@ Action AddBatchCommand(CLI::App* app, Logger* log) {
       const SlurmSubmission sub = SubmitSlurmBatch(options, a->slurm, log);
       if (a->slurm.dry_run) {
         const std::filesystem::path dir = std::filesystem::absolute(options.work) / "batch" / "slurm";
+        if (sub.shards > 0) std::printf("# %s\n%s\n", (dir / "shards.sbatch").c_str(), sub.shard_script.c_str());
         std::printf("# %s\n%s\n# %s\n%s\n", (dir / "array.sbatch").c_str(), sub.array_script.c_str(),
                     (dir / "summary.sbatch").c_str(), sub.summary_script.c_str());
         auto line = [](const std::vector<std::string>& args) {
@@ -91,12 +117,29 @@ Action AddBatchCommand(CLI::App* app, Logger* log) {
           for (const std::string& s : args) out += (out.empty() ? "" : " ") + s;
           return out;
         };
+        if (sub.shards > 0) std::printf("%s\n", line(sub.shard_command).c_str());
         std::printf("%s\n%s\n", line(sub.array_command).c_str(), line(sub.summary_command).c_str());
         return 0;
       }
+      if (!sub.shard_job.empty()) std::printf("%s ", sub.shard_job.c_str());
       std::printf("%s %s\n", sub.array_job.c_str(), sub.summary_job.c_str());
       return a->slurm.wait ? sub.exit_code : 0;
     }
+    if (a->engine == "kubernetes") {
+      const KubernetesBatch k = WriteKubernetesBatch(options, a->slurm, a->k8s, log);
+      if (a->slurm.dry_run) {
+        if (k.shards > 0) std::printf("# %s\n%s\n", (k.dir / "shards.yaml").c_str(), k.shards_yaml.c_str());
+        std::printf("# %s\n%s\n# %s\n%s\n# %s\n%s", (k.dir / "sessions.yaml").c_str(), k.sessions_yaml.c_str(),
+                    (k.dir / "summary.yaml").c_str(), k.summary_yaml.c_str(), (k.dir / "submit.sh").c_str(),
+                    k.submit_sh.c_str());
+        return 0;
+      }
+      std::printf("%s\n", (k.dir / "submit.sh").c_str());
+      return 0;
+    }
+    if (a->slurm.shard_frames > 0)
+      throw UsageError("batch: --shard-frames shards sessions across Slurm tasks (--engine slurm); on one machine a "
+                       "run already uses every thread it is given");
     const BatchSummary summary = RunBatch(options, log);
     std::printf("%s\n", (summary.work / "batch" / "summary.json").string().c_str());
     return summary.exit_code;

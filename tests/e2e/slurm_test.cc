@@ -65,6 +65,13 @@ void CopyDesk(const fs::path& to) {
   CopyTree(DeskSession(), to);
 }
 
+// A 90-frame synthetic session (room) and the desk sample under `root`.
+void RoomAndDesk(const fs::path& root) {
+  const CommandResult g = Recon({"synth", (root / "room").string(), "--frames", "90"});
+  ASSERT_EQ(g.exit_code, 0) << g.err;
+  CopyDesk(root / "rgbd_dataset_freiburg1_desk");
+}
+
 const nlohmann::json& SessionOf(const nlohmann::json& summary, const std::string& run) {
   for (const auto& s : summary["sessions"])
     if (s["run"] == run) return s;
@@ -124,9 +131,7 @@ TEST(SlurmBatchTest, ACancelledTaskIsReportedAndResubmittingCompletesIt) {
   TempDir dir("recon-slurm");
   START_SLURM(slurm, dir / "cluster");
   const fs::path root = dir / "sessions";
-  const CommandResult g = Recon({"synth", (root / "room").string(), "--frames", "90"});
-  ASSERT_EQ(g.exit_code, 0) << g.err;
-  CopyDesk(root / "rgbd_dataset_freiburg1_desk");
+  ASSERT_NO_FATAL_FAILURE(RoomAndDesk(root));
   const fs::path work = dir / "work";
   const std::vector<std::string> submit = {"batch", root.string(), "--work", work.string(), "--engine", "slurm",
                                            "--cpus-per-task", "1"};
@@ -170,6 +175,40 @@ TEST(SlurmBatchTest, ACancelledTaskIsReportedAndResubmittingCompletesIt) {
     EXPECT_EQ(ReadFileOrDie(alone / "runs" / "room" / file), ReadFileOrDie(work / "runs" / "room" / file)) << file;
 }
 
+// A session longer than --shard-frames: three shard tasks fill the cache with its per-frame work, the
+// session task after them computes none of it, and the outputs are those of a local run. A short
+// session beside it is not sharded.
+TEST(SlurmBatchTest, ALongSessionInThreeShardsMatchesALocalRun) {
+  TempDir dir("recon-slurm");
+  START_SLURM(slurm, dir / "cluster");
+  const fs::path root = dir / "sessions";
+  ASSERT_NO_FATAL_FAILURE(RoomAndDesk(root));
+  const fs::path work = dir / "work", local = dir / "local";
+  const auto start = std::chrono::steady_clock::now();
+  const CommandResult s = Recon({"batch", root.string(), "--work", work.string(), "--engine", "slurm",
+                                 "--cpus-per-task", "1", "--shard-frames", "30", "--wait"});
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  ASSERT_EQ(s.exit_code, 0) << s.err;
+  EXPECT_NE(s.err.find("room: 90 frames in 3 shard(s) of 30"), std::string::npos) << s.err;
+  EXPECT_NE(s.err.find("submitted 3 shard task(s)"), std::string::npos) << s.err;
+  std::cerr << "slurm batch with a session in 3 shards: " << seconds << " s\n";
+  for (const char* shard : {"room.frames-0-30", "room.frames-30-60", "room.frames-60-90"}) {
+    const auto j = RunJson(work, shard);
+    EXPECT_EQ(j["status"], "ok") << shard;
+    EXPECT_EQ(StageOf(j, "decode")["computed"], 30) << shard;
+  }
+  EXPECT_FALSE(fs::exists(work / "runs" / "rgbd_dataset_freiburg1_desk.frames-0-30"));
+  const auto room = RunJson(work, "room");
+  for (const char* stage : {"decode", "depth_filter", "features", "features_3d"})
+    EXPECT_EQ(StageOf(room, stage)["computed"], 0) << stage;
+
+  ASSERT_EQ(Recon({"batch", root.string(), "--work", local.string(), "-q"}).exit_code, 0);
+  for (const char* run : {"room", "rgbd_dataset_freiburg1_desk"})
+    for (const char* file : {"trajectory.txt", "edges.json", "loops.json", "mesh.glb", "map.bt"})
+      EXPECT_EQ(ReadFileOrDie(local / "runs" / run / file), ReadFileOrDie(work / "runs" / run / file))
+          << run << " " << file;
+}
+
 TEST(SlurmBatchTest, DryRunPrintsTheScriptsAndSubmitsNothing) {
   TempDir dir("recon-slurm");
   const fs::path root = dir / "sessions";
@@ -185,6 +224,16 @@ TEST(SlurmBatchTest, DryRunPrintsTheScriptsAndSubmitsNothing) {
                            "--dependency=afterany:ARRAY_JOB_ID --account=lab"})
     EXPECT_NE(r.out.find(text), std::string::npos) << text << "\n" << r.out;
   EXPECT_FALSE(fs::exists(work)) << "a dry run writes nothing";
+  // Sharding a session longer than --shard-frames: a shard array the session array depends on.
+  const CommandResult sharded = Recon({"batch", root.string(), "--work", work.string(), "--engine", "slurm",
+                                       "--dry-run", "--shard-frames", "4"});
+  ASSERT_EQ(sharded.exit_code, 0) << sharded.err;
+  for (const char* text : {"--slurm-shard", "sbatch --parsable --array=0-2 ", "--dependency=afterany:SHARD_JOB_ID"})
+    EXPECT_NE(sharded.out.find(text), std::string::npos) << text << "\n" << sharded.out;
+  EXPECT_FALSE(fs::exists(work));
+  const CommandResult local = Recon({"batch", root.string(), "--work", work.string(), "--shard-frames", "4"});
+  EXPECT_EQ(local.exit_code, 2);
+  EXPECT_NE(local.err.find("--shard-frames shards sessions across Slurm tasks"), std::string::npos) << local.err;
   // Flags that cannot work fail before anything is written.
   const CommandResult bad =
       Recon({"batch", root.string(), "--work", work.string(), "--engine", "slurm", "--cpus-per-task", "0"});
