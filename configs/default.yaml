@@ -32,6 +32,7 @@ decode:
   max_frames: 0                    # use at most this many frames (0 = all)
   stride: 1                        # use every n-th associated frame
   fps: 30                          # Hz, frame rate for layouts without timestamps (Open3D/Redwood)
+  colour_scale: 1                  # scale of the decoded colour and depth, e.g. 0.5 for 1920x1080 colour (1 = as recorded)
 
 # depth_filter: invalid-aware median filter with salt-and-pepper peak removal.
 depth_filter:

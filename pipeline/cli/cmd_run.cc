@@ -62,7 +62,7 @@ FrameRange ParseRange(const std::string& text, const char* flag) {
 
 Action AddRunCommand(CLI::App* app, Logger* log) {
   auto args = std::make_shared<RunArgs>();
-  app->add_option("session", args->session, "session folder (TUM RGB-D, ICL-NUIM or Open3D/Redwood layout)");
+  app->add_option("session", args->session, "session folder (TUM RGB-D, ICL-NUIM, Open3D/Redwood or 7-Scenes/3DMatch layout)");
   app->add_option("--config", args->config, "YAML config file layered over the defaults (see configs/default.yaml)");
   app->add_option("--work", args->work, "work directory holding cache/ and runs/")->capture_default_str();
   app->add_option("--set", args->sets, "override one option: stage.key=value (repeatable)");

@@ -22,5 +22,6 @@ Action AddCompareCommand(CLI::App* app, Logger* log);
 Action AddBatchCommand(CLI::App* app, Logger* log);
 Action AddReportCommand(CLI::App* app, Logger* log);
 Action AddGcCommand(CLI::App* app, Logger* log);
+Action AddOverlayCommand(CLI::App* app, Logger* log);
 
 }  // namespace recon

@@ -51,6 +51,8 @@ int main(int argc, char** argv) {
   add("gc", "Remove the cache entries no kept run references (safe while other runs use the cache).",
       recon::AddGcCommand);
   add("report", "Write a self-contained HTML report of a run (plots, 3D mesh view).", recon::AddReportCommand);
+  add("overlay", "Draw a frame's depth over its colour image, before and after registration (check a calibration).",
+      recon::AddOverlayCommand);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

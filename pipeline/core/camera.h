@@ -39,6 +39,20 @@ struct Intrinsics {
     return out;
   }
   std::string ToString() const;
+
+  // A camera from its size, focal lengths, principal point and (optional) distortion.
+  static Intrinsics Of(int width, int height, double fx, double fy, double cx, double cy,
+                       std::array<double, 5> dist = {0, 0, 0, 0, 0}) {
+    Intrinsics k;
+    k.width = width;
+    k.height = height;
+    k.fx = fx;
+    k.fy = fy;
+    k.cx = cx;
+    k.cy = cy;
+    k.dist = dist;
+    return k;
+  }
 };
 
 // A pose with its timestamp: world_from_cam maps camera coordinates into the world.

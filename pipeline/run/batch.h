@@ -54,8 +54,8 @@ struct FoundSessions {
   std::vector<SkippedFolder> skipped;  // sorted by relative path
 };
 
-// True when `dir` looks like a session: rgb.txt or depth.txt (TUM / ICL-NUIM layout), or depth/
-// beside color/, colour/ or image/ (Open3D / Redwood). A folder with only part of a layout counts,
+// True when `dir` looks like a session: rgb.txt or depth.txt (TUM / ICL-NUIM layout), depth/
+// beside color/, colour/ or image/ (Open3D / Redwood), or frame-NNNNNN.color.* files (7-Scenes). A folder with only part of a layout counts,
 // so that `recon run` reports what is missing instead of the batch skipping it.
 bool LooksLikeSession(const std::filesystem::path& dir);
 

@@ -63,9 +63,6 @@ std::string Sign(const fs::path& dir, int levels, const std::string& rel = "") {
       if (n == "color" || n == "colour" || n == "image") color = n;
       depth |= n == "depth";
       rgb |= n == "rgb";
-    } else if (n.rfind("frame-", 0) == 0 && n.find(".color.") != std::string::npos) {
-      return fmt::format("looks like a 7-Scenes/3DMatch folder ({}frame-*.color.png): not a supported layout yet",
-                         rel);
     }
   }
   if (rgb && depth && color.empty())
@@ -109,8 +106,15 @@ bool LooksLikeSession(const fs::path& dir) {
   std::error_code ec;
   auto file = [&](const char* n) { return fs::is_regular_file(dir / n, ec); };
   auto folder = [&](const char* n) { return fs::is_directory(dir / n, ec); };
-  return file("rgb.txt") || file("depth.txt") ||
-         (folder("depth") && (folder("color") || folder("colour") || folder("image")));
+  if (file("rgb.txt") || file("depth.txt") ||
+      (folder("depth") && (folder("color") || folder("colour") || folder("image"))))
+    return true;
+  // 7-Scenes / 3DMatch: frame-NNNNNN.color.png files.
+  for (const auto& e : fs::directory_iterator(dir, ec)) {
+    const std::string n = e.path().filename().string();
+    if (n.rfind("frame-", 0) == 0 && n.find(".color.") != std::string::npos) return true;
+  }
+  return false;
 }
 
 FoundSessions FindSessions(const fs::path& root, const fs::path& skip) {

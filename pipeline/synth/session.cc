@@ -91,9 +91,24 @@ std::string ImuText(const std::vector<ImuSample>& samples) {
   return text;
 }
 
+// depth_camera: and depth_to_colour: for a depth camera of its own.
+std::string DepthCameraYaml(const SynthOptions& o) {
+  if (!o.HasDepthCamera()) return "";
+  const Eigen::Isometry3d T = o.ColourFromDepth();
+  const Eigen::Matrix3d& R = T.linear();
+  return fmt::format(
+      "depth_camera: {{width: {}, height: {}, fx: {}, fy: {}, cx: {}, cy: {}, dist: [0, 0, 0, 0, 0]}}\n"
+      "depth_to_colour:   # the depth camera's pose in the colour camera's frame\n"
+      "  rotation: [{:.17g}, {:.17g}, {:.17g}, {:.17g}, {:.17g}, {:.17g}, {:.17g}, {:.17g}, {:.17g}]\n"
+      "  translation: [{:.17g}, {:.17g}, {:.17g}]   # m\n",
+      o.depth_width, o.depth_height, o.depth_fx, o.depth_fy, o.depth_cx, o.depth_cy, R(0, 0), R(0, 1), R(0, 2),
+      R(1, 0), R(1, 1), R(1, 2), R(2, 0), R(2, 1), R(2, 2), T.translation().x(), T.translation().y(),
+      T.translation().z());
+}
+
 std::string SessionYaml(const SynthOptions& o) {
   const Eigen::Vector3d g = GravityWorld();
-  return fmt::format(
+  return DepthCameraYaml(o) + fmt::format(
       "format: tum\n"
       "camera: {{width: {}, height: {}, fx: {}, fy: {}, cx: {}, cy: {}, dist: [0, 0, 0, 0, 0]}}\n"
       "depth_scale: {}\n"
@@ -136,6 +151,7 @@ SynthSummary GenerateSession(const SynthOptions& options, const fs::path& out_di
   const Scene scene = Scene::Make(options.seed);
   const Trajectory trajectory(options);
   const Intrinsics camera = options.Camera();
+  const Intrinsics depth_camera = options.DepthCamera();
 
   SynthSummary summary;
   summary.duration_s = trajectory.Duration();
@@ -161,11 +177,17 @@ SynthSummary GenerateSession(const SynthOptions& options, const fs::path& out_di
     tbb::parallel_for(begin, end, [&](int k) {
       const int i = written[static_cast<size_t>(k)];
       cv::Mat bgr, depth, cos_incidence;
+      const Intrinsics& dcam = options.HasDepthCamera() ? depth_camera : camera;
       if (options.IsBlackedOut(i)) {
         bgr = cv::Mat::zeros(camera.height, camera.width, CV_8UC3);
-        depth = cv::Mat::zeros(camera.height, camera.width, CV_32FC1);
+        depth = cv::Mat::zeros(dcam.height, dcam.width, CV_32FC1);
       } else {
-        RenderFrame(scene, camera, poses[static_cast<size_t>(k)].world_from_cam, &bgr, &depth, &cos_incidence);
+        const Eigen::Isometry3d& world_from_cam = poses[static_cast<size_t>(k)].world_from_cam;
+        RenderFrame(scene, camera, world_from_cam, &bgr, &depth, &cos_incidence);
+        if (options.HasDepthCamera()) {  // depth as the depth camera sees it, from where it sits
+          cv::Mat unused;
+          RenderFrame(scene, dcam, world_from_cam * options.ColourFromDepth(), &unused, &depth, &cos_incidence);
+        }
         depth = ApplyDepthNoise(depth, cos_incidence, options, i);
       }
       const std::string stamp = FrameStamp(options, i);

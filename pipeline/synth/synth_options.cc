@@ -51,6 +51,15 @@ void SynthOptions::Describe(OptionVisitor& v) {
   v.Field("shake_angle_deg", &shake_angle_deg,
           Range(0, 3).Doc("hand-shake amplitude of the orientation, degrees").RenamedFrom("shake_angle"));
   v.Field("png_level", &png_level, NotInKey(Range(0, 9)).Doc("PNG compression level"));
+  v.Field("depth_width", &depth_width,
+          Range(0, 8192).Doc("depth camera of its own: image width, px (0 = depth registered to colour)"));
+  v.Field("depth_height", &depth_height, Range(0, 8192).Doc("depth camera image height, px"));
+  v.Field("depth_fx", &depth_fx, Range(0, 1e5).Doc("depth camera focal length, px"));
+  v.Field("depth_fy", &depth_fy, Range(0, 1e5).Doc("depth camera focal length, px"));
+  v.Field("depth_cx", &depth_cx, Any().Doc("depth camera principal point x, px"));
+  v.Field("depth_cy", &depth_cy, Any().Doc("depth camera principal point y, px"));
+  v.Field("depth_baseline", &depth_baseline, Range(-0.5, 0.5).Doc("depth camera centre along colour x, m"));
+  v.Field("depth_yaw_deg", &depth_yaw_deg, Range(-30, 30).Doc("depth camera rotation about colour y, degrees"));
 }
 
 void SynthOptions::Check() const {
@@ -65,20 +74,29 @@ void SynthOptions::Check() const {
     throw OptionError("frames", fmt::format("with lap_duration 0 the session (frames-1)/fps = {:.3f} s must last at "
                                             "least 2 s: add frames or set lap_duration",
                                             Duration()));
+  if (HasDepthCamera()) {
+    if (depth_height < 16 || depth_width < 16)
+      throw OptionError("depth_height", "a depth camera needs depth_width and depth_height of at least 16 px");
+    if (depth_fx <= 0 || depth_fy <= 0) throw OptionError("depth_fx", "a depth camera needs depth_fx and depth_fy > 0");
+    if (!(depth_cx >= 0 && depth_cx <= depth_width)) throw OptionError("depth_cx", "must lie in [0, depth_width]");
+    if (!(depth_cy >= 0 && depth_cy <= depth_height)) throw OptionError("depth_cy", "must lie in [0, depth_height]");
+  }
   int written = 0;
   for (int i = 0; i < frames; ++i) written += IsDropped(i) ? 0 : 1;
   if (written == 0) throw OptionError("drop_duration", "drops every frame of the session");
 }
 
-Intrinsics SynthOptions::Camera() const {
-  Intrinsics k;
-  k.width = width;
-  k.height = height;
-  k.fx = fx;
-  k.fy = fy;
-  k.cx = cx;
-  k.cy = cy;
-  return k;
+Intrinsics SynthOptions::Camera() const { return Intrinsics::Of(width, height, fx, fy, cx, cy); }
+
+Intrinsics SynthOptions::DepthCamera() const {
+  return Intrinsics::Of(depth_width, depth_height, depth_fx, depth_fy, depth_cx, depth_cy);
+}
+
+Eigen::Isometry3d SynthOptions::ColourFromDepth() const {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = Eigen::AngleAxisd(depth_yaw_deg * 3.141592653589793 / 180.0, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  T.translation() = Eigen::Vector3d(depth_baseline, 0, 0);
+  return T;
 }
 
 bool SynthOptions::IsDropped(int i) const { return InInterval(i / fps, drop_start, drop_duration); }

@@ -1,6 +1,8 @@
 // Options of the synthetic session generator (`recon synth`, YAML section "synth").
 #pragma once
 
+#include <Eigen/Geometry>
+
 #include <cstdint>
 
 #include "pipeline/config/options.h"
@@ -39,6 +41,16 @@ struct SynthOptions {
   double shake = 0.004;          // hand-shake amplitude of the position, m
   double shake_angle_deg = 0.3;      // hand-shake amplitude of the orientation, degrees
   int png_level = 1;             // PNG compression level 0..9 (does not change the decoded images)
+  // A depth camera of its own (depth_width > 0), as a Kinect v2 or a raw Kinect v1: depth is rendered
+  // from it and session.yaml gets depth_camera: and depth_to_colour:. 0: depth registered to colour.
+  int depth_width = 0;           // px
+  int depth_height = 0;          // px
+  double depth_fx = 0;           // px
+  double depth_fy = 0;           // px
+  double depth_cx = 0;           // px
+  double depth_cy = 0;           // px
+  double depth_baseline = 0.05;  // the depth camera's centre along the colour camera's x axis, m
+  double depth_yaw_deg = 0;      // its rotation about the colour camera's y axis, degrees
 
   void Describe(OptionVisitor& v);
   // Cross-field checks; throws OptionError(field, message).
@@ -46,6 +58,10 @@ struct SynthOptions {
 
   // The camera these options describe (an ideal pinhole: no distortion).
   Intrinsics Camera() const;
+  // The depth camera, when it is one of its own (depth_width > 0), and its pose in the colour camera.
+  bool HasDepthCamera() const { return depth_width > 0; }
+  Intrinsics DepthCamera() const;
+  Eigen::Isometry3d ColourFromDepth() const;
   // Session duration: time of the last frame slot, s.
   double Duration() const { return (frames - 1) / fps; }
   // Frame slot i is dropped / blacked out (by its time i/fps).

@@ -17,6 +17,8 @@ void DecodeOptions::Describe(OptionVisitor& v) {
   v.Field("max_frames", &max_frames, AtLeast(0).Doc("use at most this many frames (0 = all)"));
   v.Field("stride", &stride, Range(1, 1000).Doc("use every n-th associated frame"));
   v.Field("fps", &fps, Range(0.1, 1000).Doc("Hz, frame rate for layouts without timestamps (Open3D/Redwood)"));
+  v.Field("colour_scale", &colour_scale,
+          Range(0.05, 1).Doc("scale of the decoded colour and depth, e.g. 0.5 for 1920x1080 colour (1 = as recorded)"));
 }
 
 void DecodeOptions::Check() const { CheckSpecs(*this); }

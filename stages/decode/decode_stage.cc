@@ -63,8 +63,17 @@ DecodeStage::DecodeStage(RunContext* ctx, const SessionInfo& session, const Deco
   def.frames.resize(n);
   // The camera matters to a frame's result only through undistortion (and the size check).
   const bool undistorts = options.undistort && session.intrinsics.HasDistortion();
-  const std::string camera = undistorts ? CameraText(session.intrinsics)
-                                        : fmt::format("{}x{}", session.intrinsics.width, session.intrinsics.height);
+  std::string camera = undistorts ? CameraText(session.intrinsics)
+                                  : fmt::format("{}x{}", session.intrinsics.width, session.intrinsics.height);
+  // A depth camera of its own: depth is registered with its intrinsics and pose (registered sessions'
+  // keys do not carry these, so they are unchanged); and the colour scale when it is not 1.
+  if (session.depth_intrinsics) {
+    camera += "|depth " + CameraText(*session.depth_intrinsics) + "|colour_from_depth";
+    const Eigen::Matrix4d T = session.colour_from_depth.matrix();
+    for (int i = 0; i < 12; ++i) camera += fmt::format(";{:.17g}", T(i / 4, i % 4));
+    if (!undistorts) camera += "|colour " + CameraText(session.intrinsics);  // projection into colour needs it all
+  }
+  if (options.colour_scale != 1) camera += fmt::format("|colour_scale {:.17g}", options.colour_scale);
   ctx->ParallelFor(n, [&](size_t item) {
     const size_t i = first_ + item;
     const FrameTimer timer(ctx, kName, i);

@@ -1,6 +1,8 @@
 // Built-in camera presets (intrinsics, distortion, depth scale) for known sensors and datasets.
 #pragma once
 
+#include <Eigen/Geometry>
+
 #include <optional>
 #include <string>
 #include <vector>
@@ -14,6 +16,9 @@ struct SensorPreset {
   std::string description;
   Intrinsics intrinsics;
   double depth_scale;      // 16-bit units per metre
+  // Two-camera sensors: the depth camera and its pose in the colour camera's frame (see SessionInfo).
+  std::optional<Intrinsics> depth_intrinsics = std::nullopt;
+  Eigen::Isometry3d colour_from_depth = Eigen::Isometry3d::Identity();
 };
 
 // All presets, in documentation order.

@@ -6,6 +6,7 @@
 #include <Eigen/Geometry>
 
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -25,6 +26,7 @@ struct DecodeOptions {
   int max_frames = 0;                  // use at most this many frames (0 = all)
   int stride = 1;                      // use every n-th associated frame
   double fps = 30;                     // Hz, frame rate for layouts without timestamps (Open3D/Redwood)
+  double colour_scale = 1;             // scale of the decoded colour (and depth) images, e.g. 0.5 for 1920x1080
 
   void Describe(OptionVisitor& v);
   void Check() const;
@@ -53,6 +55,10 @@ struct SessionInfo {
   std::string format;                // "tum" (TUM RGB-D, ICL-NUIM) or "redwood" (Open3D layout)
   Intrinsics intrinsics;             // of the raw colour images
   std::string intrinsics_source;     // where they came from, for the log
+  // A depth camera of its own (session.yaml depth_camera: + depth_to_colour:, or a two-camera
+  // preset): decode registers its depth into the colour camera. Empty: depth is registered already.
+  std::optional<Intrinsics> depth_intrinsics;
+  Eigen::Isometry3d colour_from_depth = Eigen::Isometry3d::Identity();  // p_colour = colour_from_depth * p_depth
   double depth_scale = 5000;         // units per metre for 16-bit PNG depth
   std::vector<FrameRecord> frames;   // associated, selected, in time order
   size_t rgb_listed = 0, depth_listed = 0;  // list sizes before association

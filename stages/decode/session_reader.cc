@@ -1,6 +1,8 @@
 // Reading a session folder: layout detection, TUM lists, Open3D/Redwood folders, association,
 // intrinsics resolution, IMU and ground truth.
 #include <fmt/format.h>
+
+#include <regex>
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
@@ -9,6 +11,7 @@
 #include "pipeline/core/association.h"
 #include "pipeline/core/error.h"
 #include "pipeline/core/fs.h"
+#include "pipeline/core/image_io.h"
 #include "pipeline/core/text.h"
 #include "pipeline/core/trajectory_io.h"
 #include "stages/decode/imu_reader.h"
@@ -98,6 +101,62 @@ struct Layout {
   std::string colour_dir;  // redwood only
 };
 
+// 7-Scenes / 3DMatch: frame-NNNNNN.color.png (or .jpg) beside frame-NNNNNN.depth.png.
+bool IsSevenScenesColour(const std::string& name, std::string* stem) {
+  static const std::regex pattern(R"((frame-\d+)\.color\.(png|jpg|jpeg))", std::regex::icase);
+  std::smatch m;
+  if (!std::regex_match(name, m, pattern)) return false;
+  if (stem != nullptr) *stem = m[1].str();
+  return true;
+}
+
+bool HasSevenScenesFrames(const fs::path& dir) {
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(dir, ec))
+    if (IsSevenScenesColour(e.path().filename().string(), nullptr)) return true;
+  return false;
+}
+
+// 3DMatch's camera-intrinsics.txt: the 3x3 camera matrix, one row per line.
+Intrinsics ReadSevenScenesIntrinsics(const fs::path& file, const fs::path& first_colour) {
+  const std::string name = file.string();
+  std::vector<double> m;
+  ForEachDataLine(ReadInputFile(file), [&](int line, const std::vector<std::string_view>& f) {
+    for (const auto& x : f) m.push_back(ParseDoubleField(x, name, line));
+  });
+  if (m.size() != 9) throw InputError(fmt::format("{}: expected a 3x3 camera matrix (9 numbers), found {}", name, m.size()));
+  Intrinsics k;
+  k.fx = m[0];
+  k.cx = m[2];
+  k.fy = m[4];
+  k.cy = m[5];
+  if (!(k.fx > 0 && k.fy > 0)) throw InputError(name + ": the focal lengths (the matrix's diagonal) must be positive");
+  // The image size is not in the file: the first colour image's.
+  const cv::Mat img = DecodeImage(ReadInputFile(first_colour));
+  if (img.empty()) throw InputError(first_colour.string() + ": cannot decode the image (corrupt file)");
+  k.width = img.cols;
+  k.height = img.rows;
+  return k;
+}
+
+// A frame-NNNNNN.pose.txt: the 4x4 camera-to-world matrix, one row per line.
+Eigen::Isometry3d ReadSevenScenesPose(const fs::path& file) {
+  const std::string name = file.string();
+  std::vector<double> m;
+  ForEachDataLine(ReadInputFile(file), [&](int line, const std::vector<std::string_view>& f) {
+    for (const auto& x : f) m.push_back(ParseDoubleField(x, name, line));
+  });
+  if (m.size() != 16) throw InputError(fmt::format("{}: expected a 4x4 matrix (16 numbers), found {}", name, m.size()));
+  Eigen::Matrix3d R;
+  for (int i = 0; i < 9; ++i) R(i / 3, i % 3) = m[static_cast<size_t>((i / 3) * 4 + i % 3)];
+  if ((R * R.transpose() - Eigen::Matrix3d::Identity()).norm() > 1e-2 || R.determinant() < 0)
+    throw InputError(name + ": the rotation part is not a rotation");
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = Eigen::Quaterniond(R).normalized().toRotationMatrix();
+  T.translation() = Eigen::Vector3d(m[3], m[7], m[11]);
+  return T;
+}
+
 Layout DetectLayout(const fs::path& dir, const SessionYaml& yaml) {
   auto is_dir = [&](const char* n) { return fs::is_directory(dir / n); };
   auto is_file = [&](const char* n) { return fs::is_regular_file(dir / n); };
@@ -106,13 +165,19 @@ Layout DetectLayout(const fs::path& dir, const SessionYaml& yaml) {
     if (is_file("rgb.txt") || is_file("depth.txt")) format = "tum";
     else if (is_dir("depth") && (is_dir("color") || is_dir("colour") || is_dir("image")))
       format = "redwood";
+    else if (HasSevenScenesFrames(dir))
+      format = "7scenes";
     else
       throw InputError(dir.string() +
-                       ": not a session folder: expected rgb.txt and depth.txt (TUM RGB-D / ICL-NUIM layout) "
-                       "or color/ and depth/ folders (Open3D / Redwood layout)");
+                       ": not a session folder: expected rgb.txt and depth.txt (TUM RGB-D / ICL-NUIM layout), "
+                       "color/ and depth/ folders (Open3D / Redwood layout) or frame-NNNNNN.color.png and "
+                       "frame-NNNNNN.depth.png files (7-Scenes / 3DMatch layout)");
   }
   Layout layout{format, ""};
-  if (format == "redwood") {
+  if (format == "7scenes") {
+    if (!HasSevenScenesFrames(dir))
+      throw InputError(dir.string() + ": no frame-NNNNNN.color.png (or .jpg) files (7-Scenes / 3DMatch layout)");
+  } else if (format == "redwood") {
     for (const char* c : {"color", "colour", "image"})
       if (is_dir(c)) layout.colour_dir = c;
     if (layout.colour_dir.empty()) throw InputError((dir / "color").string() + ": folder missing");
@@ -136,11 +201,19 @@ void ResolveIntrinsics(const fs::path& dir, const DecodeOptions& opts, const Ses
                        const std::optional<Intrinsics>& from_json, SessionInfo* s) {
   const std::string folder = s->name;
   double preset_scale = 0;
+  if (yaml.depth_camera) {
+    s->depth_intrinsics = yaml.depth_camera;
+    s->colour_from_depth = *yaml.colour_from_depth;
+  }
   if (opts.sensor != "auto" && opts.sensor != "session") {
     const auto p = FindSensorPreset(opts.sensor);
     s->intrinsics = p->intrinsics;
     preset_scale = p->depth_scale;
     s->intrinsics_source = fmt::format("preset {} (decode.sensor)", p->name);
+    if (p->depth_intrinsics) {
+      s->depth_intrinsics = p->depth_intrinsics;
+      s->colour_from_depth = p->colour_from_depth;
+    }
   } else if (yaml.camera) {
     s->intrinsics = *yaml.camera;
     s->intrinsics_source = "session.yaml";
@@ -148,7 +221,7 @@ void ResolveIntrinsics(const fs::path& dir, const DecodeOptions& opts, const Ses
     throw InputError((dir / "session.yaml").string() + ": decode.sensor is 'session' but there is no camera: section");
   } else if (from_json) {
     s->intrinsics = *from_json;
-    s->intrinsics_source = "intrinsic JSON";
+    s->intrinsics_source = s->format == "7scenes" ? "camera-intrinsics.txt" : "intrinsic JSON";
   } else if (const auto p = PresetFromFolderName(folder)) {
     s->intrinsics = p->intrinsics;
     preset_scale = p->depth_scale;
@@ -163,12 +236,12 @@ void ResolveIntrinsics(const fs::path& dir, const DecodeOptions& opts, const Ses
   } else {
     throw InputError(dir.string() +
                      ": no camera intrinsics: add a session.yaml with a camera: section, or set decode.sensor "
-                     "to a preset (tum_fr1, tum_fr2, tum_fr3, icl_nuim, primesense)");
+                     "to a preset (tum_fr1, tum_fr2, tum_fr3, icl_nuim, primesense, kinect_v2, kinect_v1_raw)");
   }
   if (opts.depth_scale > 0) s->depth_scale = opts.depth_scale;
   else if (yaml.depth_scale > 0) s->depth_scale = yaml.depth_scale;
   else if (preset_scale > 0) s->depth_scale = preset_scale;
-  else s->depth_scale = s->format == "redwood" ? 1000.0 : 5000.0;
+  else s->depth_scale = s->format == "tum" ? 5000.0 : 1000.0;  // Redwood and 7-Scenes: mm
 }
 
 void ReadImu(const fs::path& dir, const SessionYaml& yaml, SessionInfo* s) {
@@ -223,6 +296,34 @@ SessionInfo ReadSession(const fs::path& dir_in, const DecodeOptions& opts) {
     for (const auto& [i, j] : AssociateByTime(ta, tb, opts.max_dt))
       all.push_back({rgb[i].t, rgb[i].path, depth[j].t, depth[j].path, fmt::format("rgb.txt:{}", rgb[i].line),
                      fmt::format("depth.txt:{}", depth[j].line)});
+  } else if (layout.format == "7scenes") {
+    std::vector<std::pair<std::string, std::string>> frames;  // stem, colour file
+    for (const auto& e : fs::directory_iterator(dir)) {
+      std::string stem;
+      if (e.is_regular_file() && IsSevenScenesColour(e.path().filename().string(), &stem))
+        frames.emplace_back(stem, e.path().filename().string());
+    }
+    std::sort(frames.begin(), frames.end());
+    s.rgb_listed = s.depth_listed = frames.size();
+    bool all_poses = true;
+    std::vector<StampedPose> poses;
+    for (const auto& [stem, colour] : frames) {
+      const std::string depth = stem + ".depth.png";
+      if (!fs::is_regular_file(dir / depth))
+        throw InputError(fmt::format("{}: file missing (the depth of {})", (dir / depth).string(), colour));
+      // frame-000123 is at 123 / fps s.
+      const double t = std::stod(stem.substr(6)) / opts.fps;
+      all.push_back({t, colour, t, depth, colour, depth});
+      const fs::path pose = dir / (stem + ".pose.txt");
+      if (fs::is_regular_file(pose)) poses.push_back({t, ReadSevenScenesPose(pose)});
+      else all_poses = false;
+    }
+    if (all_poses && !poses.empty()) {
+      s.groundtruth = std::move(poses);
+      s.groundtruth_file = "frame-*.pose.txt";
+    }
+    if (fs::is_regular_file(dir / "camera-intrinsics.txt"))
+      from_json = ReadSevenScenesIntrinsics(dir / "camera-intrinsics.txt", dir / frames.front().second);
   } else {
     const auto colour = ListImages(dir / layout.colour_dir, layout.colour_dir, {".png", ".jpg", ".jpeg"});
     const auto depth = ListImages(dir / "depth", "depth", {".png", ".exr"});
@@ -252,7 +353,7 @@ SessionInfo ReadSession(const fs::path& dir_in, const DecodeOptions& opts) {
 
   ResolveIntrinsics(dir, opts, yaml, from_json, &s);
   ReadImu(dir, yaml, &s);
-  if (fs::is_regular_file(dir / "groundtruth.txt")) {
+  if (s.groundtruth_file.empty() && fs::is_regular_file(dir / "groundtruth.txt")) {
     s.groundtruth_file = "groundtruth.txt";
     s.groundtruth = ParseTumTrajectory(ReadInputFile(dir / "groundtruth.txt"), (dir / "groundtruth.txt").string());
   }

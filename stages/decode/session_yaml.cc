@@ -65,6 +65,49 @@ std::vector<double> Numbers(const std::string& source, const YAML::Node& n, cons
   return out;
 }
 
+// A camera: section (camera: or depth_camera:).
+Intrinsics Camera(const std::string& source, const YAML::Node& cam, const std::string& key) {
+  if (!cam.IsMap()) Fail(source, cam, key, "expected a map {width, height, fx, fy, cx, cy, dist}");
+  RejectUnknown(source, cam, key + ".", {"width", "height", "fx", "fy", "cx", "cy", "dist"});
+  Intrinsics k;
+  for (const char* req : {"width", "height", "fx", "fy", "cx", "cy"})
+    if (!cam[req]) Fail(source, cam, key + "." + req, "missing");
+  k.width = Pixels(source, cam["width"], key + ".width");
+  k.height = Pixels(source, cam["height"], key + ".height");
+  k.fx = Number(source, cam["fx"], key + ".fx");
+  k.fy = Number(source, cam["fy"], key + ".fy");
+  k.cx = Number(source, cam["cx"], key + ".cx");
+  k.cy = Number(source, cam["cy"], key + ".cy");
+  if (k.fx <= 0) Fail(source, cam["fx"], key + ".fx", "the focal length must be positive");
+  if (k.fy <= 0) Fail(source, cam["fy"], key + ".fy", "the focal length must be positive");
+  if (cam["dist"]) {
+    const auto d = Numbers(source, cam["dist"], key + ".dist", 5);
+    for (int i = 0; i < 5; ++i) k.dist[static_cast<size_t>(i)] = d[static_cast<size_t>(i)];
+  }
+  return k;
+}
+
+// depth_to_colour: {rotation: 9 numbers, row-major; translation: 3 numbers, metres}.
+Eigen::Isometry3d Extrinsic(const std::string& source, const YAML::Node& n, const std::string& key) {
+  if (!n.IsMap()) Fail(source, n, key, "expected a map {rotation: [9 numbers, row-major], translation: [x, y, z]}");
+  RejectUnknown(source, n, key + ".", {"rotation", "translation"});
+  for (const char* req : {"rotation", "translation"})
+    if (!n[req]) Fail(source, n, key + "." + req, "missing");
+  const auto r = Numbers(source, n["rotation"], key + ".rotation", 9);
+  const auto t = Numbers(source, n["translation"], key + ".translation", 3);
+  Eigen::Matrix3d R;
+  for (int i = 0; i < 9; ++i) R(i / 3, i % 3) = r[static_cast<size_t>(i)];
+  // Published calibrations give 4 to 6 decimals: allow their rounding, then make it exactly a rotation.
+  const double off = (R * R.transpose() - Eigen::Matrix3d::Identity()).norm();
+  if (off > 1e-3 || R.determinant() < 0)
+    Fail(source, n["rotation"], key + ".rotation",
+         fmt::format("not a rotation: the rows must be orthonormal with determinant +1 (|R R^T - I| = {:.3g})", off));
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = Eigen::Quaterniond(R).normalized().toRotationMatrix();
+  T.translation() = Eigen::Vector3d(t[0], t[1], t[2]);
+  return T;
+}
+
 }  // namespace
 
 SessionYaml ParseSessionYaml(const std::string& text, const std::string& source) {
@@ -77,32 +120,21 @@ SessionYaml ParseSessionYaml(const std::string& text, const std::string& source)
   SessionYaml out;
   if (!root || root.IsNull()) return out;
   if (!root.IsMap()) throw InputError(source + ": expected a map (format:, camera:, depth_scale:, imu:)");
-  RejectUnknown(source, root, "", {"format", "camera", "depth_scale", "imu", "synth", "name", "notes"});
+  RejectUnknown(source, root, "",
+                {"format", "camera", "depth_camera", "depth_to_colour", "depth_scale", "imu", "synth", "name", "notes"});
   if (root["format"]) {
     out.format = Text(source, root["format"], "format");
-    if (out.format != "tum" && out.format != "redwood")
-      Fail(source, root["format"], "format", "expected tum or redwood");
+    if (out.format != "tum" && out.format != "redwood" && out.format != "7scenes")
+      Fail(source, root["format"], "format", "expected tum, redwood or 7scenes");
   }
-  if (const YAML::Node cam = root["camera"]) {
-    if (!cam.IsMap()) Fail(source, cam, "camera", "expected a map {width, height, fx, fy, cx, cy, dist}");
-    RejectUnknown(source, cam, "camera.", {"width", "height", "fx", "fy", "cx", "cy", "dist"});
-    Intrinsics k;
-    for (const char* req : {"width", "height", "fx", "fy", "cx", "cy"})
-      if (!cam[req]) Fail(source, cam, std::string("camera.") + req, "missing");
-    k.width = Pixels(source, cam["width"], "camera.width");
-    k.height = Pixels(source, cam["height"], "camera.height");
-    k.fx = Number(source, cam["fx"], "camera.fx");
-    k.fy = Number(source, cam["fy"], "camera.fy");
-    k.cx = Number(source, cam["cx"], "camera.cx");
-    k.cy = Number(source, cam["cy"], "camera.cy");
-    if (k.width <= 0 || k.height <= 0 || k.fx <= 0 || k.fy <= 0)
-      Fail(source, cam, "camera", "width, height, fx and fy must be positive");
-    if (cam["dist"]) {
-      const auto d = Numbers(source, cam["dist"], "camera.dist", 5);
-      for (int i = 0; i < 5; ++i) k.dist[static_cast<size_t>(i)] = d[static_cast<size_t>(i)];
-    }
-    out.camera = k;
-  }
+  if (const YAML::Node cam = root["camera"]) out.camera = Camera(source, cam, "camera");
+  if (const YAML::Node cam = root["depth_camera"]) out.depth_camera = Camera(source, cam, "depth_camera");
+  if (const YAML::Node e = root["depth_to_colour"]) out.colour_from_depth = Extrinsic(source, e, "depth_to_colour");
+  if (out.depth_camera && !out.colour_from_depth)
+    Fail(source, root["depth_camera"], "depth_to_colour",
+         "missing: a depth_camera needs the depth camera's pose in the colour camera's frame (rotation, translation)");
+  if (out.colour_from_depth && !out.depth_camera)
+    Fail(source, root["depth_to_colour"], "depth_camera", "missing: depth_to_colour needs the depth camera's intrinsics");
   if (root["depth_scale"]) {
     out.depth_scale = Number(source, root["depth_scale"], "depth_scale");
     if (out.depth_scale <= 0) Fail(source, root["depth_scale"], "depth_scale", "must be positive (units per metre)");

@@ -14,6 +14,11 @@ namespace recon {
 struct SessionYaml {
   std::string format;                  // "tum" | "redwood" | empty (detect)
   std::optional<Intrinsics> camera;
+  // A depth camera of its own (Kinect v2, raw Kinect v1, 7-Scenes): its intrinsics, and the pose of
+  // the depth camera in the colour camera's frame (p_colour = colour_from_depth * p_depth, metres).
+  // Both or neither.
+  std::optional<Intrinsics> depth_camera;
+  std::optional<Eigen::Isometry3d> colour_from_depth;
   double depth_scale = 0;              // 0 = not given
   std::string imu_file;                // relative path
   double imu_time_offset = 0;          // s, added to IMU timestamps

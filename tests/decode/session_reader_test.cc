@@ -188,7 +188,39 @@ TEST(SensorPresetTest, ShippedTemplatesMatchTheBuiltInPresets) {
     ASSERT_TRUE(y.camera.has_value()) << file;
     EXPECT_EQ(y.camera->ToString(), p.intrinsics.ToString()) << file;
     EXPECT_EQ(y.depth_scale, p.depth_scale) << file;
+    ASSERT_EQ(y.depth_camera.has_value(), p.depth_intrinsics.has_value()) << file;
+    if (!p.depth_intrinsics) continue;
+    EXPECT_EQ(y.depth_camera->ToString(), p.depth_intrinsics->ToString()) << file;
+    EXPECT_LT((y.colour_from_depth->matrix() - p.colour_from_depth.matrix()).norm(), 1e-12) << file;
   }
+}
+
+TEST(SessionYamlTest, ADepthCameraNeedsItsPoseAndABadOneIsNamed) {
+  const std::string cam = "camera: {width: 640, height: 480, fx: 525, fy: 525, cx: 319.5, cy: 239.5}\n";
+  const std::string depth = "depth_camera: {width: 512, height: 424, fx: 365, fy: 365, cx: 256, cy: 212}\n";
+  const std::string pose = "depth_to_colour: {rotation: [1, 0, 0, 0, 1, 0, 0, 0, 1], translation: [0.05, 0, 0]}\n";
+  const SessionYaml y = ParseSessionYaml(cam + depth + pose, "s.yaml");
+  ASSERT_TRUE(y.depth_camera && y.colour_from_depth);
+  EXPECT_EQ(y.depth_camera->width, 512);
+  EXPECT_DOUBLE_EQ(y.colour_from_depth->translation().x(), 0.05);
+  const std::vector<std::pair<std::string, std::string>> bad = {
+      {cam + depth, "s.yaml:2: depth_to_colour: missing"},
+      {cam + pose, "s.yaml:2: depth_camera: missing"},
+      {cam + depth + "depth_to_colour: {rotation: [1, 0, 0, 0, 2, 0, 0, 0, 1], translation: [0, 0, 0]}\n",
+       "depth_to_colour.rotation: not a rotation"},
+      {cam + depth + "depth_to_colour: {rotation: [-1, 0, 0, 0, 1, 0, 0, 0, 1], translation: [0, 0, 0]}\n",
+       "depth_to_colour.rotation: not a rotation"},
+      {cam + depth + "depth_to_colour: {rotation: [1, 0, 0, 0, 1, 0, 0, 0, 1]}\n", "depth_to_colour.translation: missing"},
+      {cam + "depth_camera: {width: 512, height: 424, fx: -365, fy: 365, cx: 256, cy: 212}\n" + pose,
+       "depth_camera.fx: the focal length must be positive"},
+      {cam + "depth_camera: {width: 0, height: 424, fx: 365, fy: 365, cx: 256, cy: 212}\n" + pose,
+       "depth_camera.width: expected a whole number of pixels"},
+      {cam + depth + "depth_to_colour: {rotation: [1, 0, 0], translation: [0, 0, 0]}\n",
+       "depth_to_colour.rotation: expected a list of 9 numbers"},
+  };
+  for (const auto& [text, message] : bad)
+    EXPECT_NE(ErrorOf([&] { ParseSessionYaml(text, "s.yaml"); }).find(message), std::string::npos)
+        << message << ": " << ErrorOf([&] { ParseSessionYaml(text, "s.yaml"); });
 }
 
 }  // namespace

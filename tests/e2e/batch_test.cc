@@ -113,8 +113,6 @@ TEST(BatchTest, NamesRunsAsWrittenUnderSymlinksAndReportsEveryFolderItSkips) {
   fs::create_directory_symlink(store / "unmounted", root / "gone");
   Touch(root / "euroc" / "mav0" / "cam0" / "data.csv");
   fs::create_directories(root / "euroc" / "mav0" / "cam0" / "data");
-  Touch(root / "seven" / "frame-000000.color.png");
-  Touch(root / "seven" / "frame-000000.depth.png");
   fs::create_directories(root / ".hidden");  // left out silently, as is the work directory inside ROOT
   const fs::path work = root / "work";
   fs::create_directories(work);
@@ -142,19 +140,16 @@ TEST(BatchTest, NamesRunsAsWrittenUnderSymlinksAndReportsEveryFolderItSkips) {
   EXPECT_EQ(runs, (std::set<std::string>{"desk_link", "group__desk2", "group__desk2~2"}));
 
   // Exactly these, in path order: not .hidden, not the work directory, not the grouping folder.
-  ASSERT_EQ(summary["skipped"].size(), 4u) << summary["skipped"].dump(1);
+  ASSERT_EQ(summary["skipped"].size(), 3u) << summary["skipped"].dump(1);
   EXPECT_EQ(summary["skipped"][0]["path"], "euroc");
   EXPECT_EQ(summary["skipped"][1]["path"], "gone");
   EXPECT_EQ(summary["skipped"][2]["path"], "group/notes");
-  EXPECT_EQ(summary["skipped"][3]["path"], "seven");
   const std::string euroc = SkipReason(summary, "euroc");
-  const std::string seven = SkipReason(summary, "seven");
   const std::string notes = SkipReason(summary, "group/notes");
   // What was expected, then what was found.
-  for (const std::string& reason : {euroc, seven, notes})
+  for (const std::string& reason : {euroc, notes})
     EXPECT_NE(reason.find("no rgb.txt/depth.txt or color/depth folders"), std::string::npos) << reason;
   EXPECT_NE(euroc.find("EuRoC/ASL recording (mav0/)"), std::string::npos) << euroc;
-  EXPECT_NE(seven.find("7-Scenes/3DMatch folder (frame-*.color.png)"), std::string::npos) << seven;
   EXPECT_NE(notes.find("found README.txt"), std::string::npos) << notes;
   const std::string gone = SkipReason(summary, "gone");
   EXPECT_NE(gone.find("unmounted, which does not exist"), std::string::npos) << gone;
@@ -163,25 +158,22 @@ TEST(BatchTest, NamesRunsAsWrittenUnderSymlinksAndReportsEveryFolderItSkips) {
   // One warning per skipped folder, before the first session starts.
   const size_t first_start = r.err.find("batch: start");
   ASSERT_NE(first_start, std::string::npos) << r.err;
-  for (const char* f : {"euroc", "gone", "group/notes", "seven"}) {
+  for (const char* f : {"euroc", "gone", "group/notes"}) {
     const size_t at = r.err.find(std::string("batch: skipping ") + f + ": ");
     EXPECT_LT(at, first_start) << f << "\n" << r.err;  // npos (not found) fails too
   }
   size_t warnings = 0;
   for (size_t at = 0; (at = r.err.find("batch: skipping ", at)) != std::string::npos; ++at) ++warnings;
-  EXPECT_EQ(warnings, 4u) << r.err;
+  EXPECT_EQ(warnings, 3u) << r.err;
   EXPECT_EQ(r.err.find("skipping .hidden"), std::string::npos) << r.err;
   EXPECT_EQ(r.err.find("skipping work"), std::string::npos) << r.err;
 
   const std::vector<std::string> csv = Lines(ReadFileOrDie(work / "batch" / "summary.csv"));
-  ASSERT_EQ(csv.size(), 8u);  // header, 3 sessions, 4 skipped
+  ASSERT_EQ(csv.size(), 7u);  // header, 3 sessions, 3 skipped
   EXPECT_EQ(csv[4].rfind("euroc,,,skipped,", 0), 0u) << csv[4];
   EXPECT_NE(csv[4].find("mav0/"), std::string::npos) << csv[4];
-  EXPECT_EQ(csv[7].rfind("seven,,,skipped,", 0), 0u) << csv[7];
-  EXPECT_NE(csv[7].find("frame-*.color.png"), std::string::npos) << csv[7];
   const std::string index = ReadFileOrDie(work / "batch" / "index.html");
   EXPECT_NE(index.find("<td>euroc</td><td class=\"skipped\">skipped</td>"), std::string::npos);
-  EXPECT_NE(index.find("<td>seven</td><td class=\"skipped\">skipped</td>"), std::string::npos);
   EXPECT_NE(index.find("../runs/group__desk2/run.json"), std::string::npos);
 }
 
