@@ -94,27 +94,29 @@ cv::Mat RegisterDepth(const cv::Mat& depth, const cv::Mat& rays, const Intrinsic
       if (p.z() <= 1e-3f) continue;
       // The colour pixels whose centres the footprint covers (at least the one nearest its centre).
       float u_min = 1e30f, u_max = -1e30f, v_min = 1e30f, v_max = -1e30f;
+      bool in_front = true;
       for (const float sx : {-hx, hx})
         for (const float sy : {-hy, hy}) {
+          const Eigen::Vector3f c = R * Eigen::Vector3f((r[0] + sx) * z, (r[1] + sy) * z, z) + t;
+          in_front = in_front && c.z() > 1e-3f;
           float u, v;
-          project(R * Eigen::Vector3f((r[0] + sx) * z, (r[1] + sy) * z, z) + t, &u, &v);
+          project(c, &u, &v);
           u_min = std::min(u_min, u), u_max = std::max(u_max, u);
           v_min = std::min(v_min, v), v_max = std::max(v_max, v);
         }
+      // A footprint larger than a few pixels is a pixel seen at a grazing angle: its own centre only.
+      if (!in_front || u_max - u_min > 9 || v_max - v_min > 9) {
+        float u, v;
+        project(p, &u, &v);
+        u_min = u_max = u;
+        v_min = v_max = v;
+      }
+      if (!(u_max > -1 && u_min < ck.width && v_max > -1 && v_min < ck.height)) continue;  // not in the image
       int x0 = static_cast<int>(std::ceil(u_min)), x1 = static_cast<int>(std::ceil(u_max)) - 1;
       int y0 = static_cast<int>(std::ceil(v_min)), y1 = static_cast<int>(std::ceil(v_max)) - 1;
       if (x1 < x0 || y1 < y0) {
-        float u, v;
-        project(p, &u, &v);
-        x0 = x1 = static_cast<int>(std::lround(u));
-        y0 = y1 = static_cast<int>(std::lround(v));
-      }
-      // A footprint larger than a few pixels is a pixel seen at a grazing angle: its own centre only.
-      if (x1 - x0 > 8 || y1 - y0 > 8) {
-        float u, v;
-        project(p, &u, &v);
-        x0 = x1 = static_cast<int>(std::lround(u));
-        y0 = y1 = static_cast<int>(std::lround(v));
+        x0 = x1 = static_cast<int>(std::lround(0.5f * (u_min + u_max)));
+        y0 = y1 = static_cast<int>(std::lround(0.5f * (v_min + v_max)));
       }
       x0 = std::max(x0, 0), y0 = std::max(y0, 0);
       x1 = std::min(x1, ck.width - 1), y1 = std::min(y1, ck.height - 1);

@@ -9,9 +9,11 @@
 #include <cmath>
 
 #include "pipeline/synth/render.h"
+#include "pipeline/synth/session.h"
 #include "pipeline/synth/scene.h"
 #include "pipeline/synth/trajectory.h"
 #include "stages/decode/frame_decoder.h"
+#include "tests/support/test_support.h"
 
 namespace recon {
 namespace {
@@ -80,6 +82,37 @@ TEST_F(DepthRegistrationTest, MatchesTheColourCamerasTrueDepthWithin1cmOn99Perce
     EXPECT_LT(b.within_1cm, 0.9) << "t=" << t;
     std::cerr << "  treated as registered: within 1 cm " << b.within_1cm << "\n";
   }
+}
+
+// Through decode, with decode.colour_scale 0.5: the session on disk (16-bit depth PNGs of the depth
+// camera), decoded into the half-size colour camera, against that camera's ray-cast depth.
+TEST_F(DepthRegistrationTest, DecodeRegistersIntoTheScaledColourCamera) {
+  test::TempDir dir("recon-depth-registration");
+  options_.frames = 21;  // 2 s at 10 Hz, the shortest session the generator makes
+  options_.fps = 10;
+  options_.depth_noise = false;
+  options_.salt_pepper = 0;
+  synth::GenerateSession(options_, dir / "s", nullptr);
+  DecodeOptions decode;
+  decode.colour_scale = 0.5;
+  const SessionInfo session = ReadSession(dir / "s", decode);
+  ASSERT_TRUE(session.depth_intrinsics.has_value());
+  EXPECT_EQ(session.depth_intrinsics->width, 512);
+  const FrameDecoder decoder(session, decode);
+  const Intrinsics& k = decoder.output_intrinsics();
+  EXPECT_EQ(k.width, 320);
+  EXPECT_EQ(k.height, 240);
+  EXPECT_DOUBLE_EQ(k.fx, 262.5);
+  EXPECT_DOUBLE_EQ(k.cx, 159.5);  // pixel centres: (319.5 + 0.5) / 2 - 0.5
+  const DecodedFrame f = decoder.Decode(session.frames[10]);
+  EXPECT_EQ(f.colour.size(), cv::Size(320, 240));
+  ASSERT_EQ(f.depth.size(), cv::Size(320, 240));
+  cv::Mat bgr, truth;
+  synth::RenderFrame(synth::Scene::Make(options_.seed), k, session.groundtruth[10].world_from_cam, &bgr, &truth);
+  const Agreement a = Compare(f.depth, truth);
+  EXPECT_GE(a.within_1cm, 0.99);
+  EXPECT_GE(a.coverage, 0.9);
+  std::cerr << "decoded at scale 0.5: within 1 cm " << a.within_1cm << ", coverage " << a.coverage << "\n";
 }
 
 // An identity pose between identical cameras changes nothing.
