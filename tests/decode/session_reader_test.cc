@@ -218,9 +218,10 @@ TEST(SessionYamlTest, ADepthCameraNeedsItsPoseAndABadOneIsNamed) {
       {cam + depth + "depth_to_colour: {rotation: [1, 0, 0], translation: [0, 0, 0]}\n",
        "depth_to_colour.rotation: expected a list of 9 numbers"},
   };
-  for (const auto& [text, message] : bad)
-    EXPECT_NE(ErrorOf([&] { ParseSessionYaml(text, "s.yaml"); }).find(message), std::string::npos)
-        << message << ": " << ErrorOf([&] { ParseSessionYaml(text, "s.yaml"); });
+  for (const auto& c : bad) {
+    const std::string error = ErrorOf([&] { ParseSessionYaml(c.first, "s.yaml"); });
+    EXPECT_NE(error.find(c.second), std::string::npos) << c.second << ": " << error;
+  }
 }
 
 }  // namespace
