@@ -74,16 +74,14 @@ Action AddOverlayCommand(CLI::App* app, Logger* /*log*/) {
     const FrameDecoder decoder(session, config.decode);
     const DecodedFrame decoded = decoder.Decode(f);
     // The raw depth, as a registered session would be read (stretched to the colour image).
-    SessionInfo as_registered = session;
-    as_registered.depth_intrinsics.reset();
     const cv::Mat raw = cv::imread((session.dir / f.depth).string(), cv::IMREAD_UNCHANGED);
     if (raw.empty()) throw InputError(FrameFileLabel(f, true) + ": cannot decode the image");
     cv::Mat raw_m, stretched;
     raw.convertTo(raw_m, CV_32F, 1.0 / session.depth_scale);
     cv::resize(raw_m, stretched, decoded.colour.size(), 0, 0, cv::INTER_NEAREST);
-    double near = 0, far = 0;
+    const double near = 0.3;  // the false colour's range: 0.3 m to the farthest registered depth
+    double far = 0;
     cv::minMaxLoc(decoded.depth, nullptr, &far);
-    near = 0.3;
     far = std::max(far, near + 0.5);
     cv::Mat both;
     cv::hconcat(Blend(decoded.colour, stretched, near, far), Blend(decoded.colour, decoded.depth, near, far), both);
