@@ -23,15 +23,17 @@ std::vector<ImuSample> SimulateImu(const Trajectory& trajectory, const SynthOpti
   const Eigen::Vector3d bg = GyroBias(o), ba = AccelBias(o);
   const double sg = o.gyro_noise * std::sqrt(o.imu_rate), sa = o.accel_noise * std::sqrt(o.imu_rate);
   Rng rng(StreamSeed(o.seed, Stream::kImu, {3}));
+  const Eigen::Matrix3d imu_from_cam = o.CamFromImuRotation().transpose();
   std::vector<ImuSample> samples;
   samples.reserve(static_cast<size_t>(last + 1));
   for (long k = 0; k <= last; ++k) {
     ImuSample s;
     s.t = static_cast<double>(k) / o.imu_rate;
-    const TrajectoryState st = trajectory.State(s.t);
+    // Stamped imu_time_offset after the moment measured, in the IMU's own (mounted) frame.
+    const TrajectoryState st = trajectory.State(s.t - o.imu_time_offset);
     const Eigen::Matrix3d r = st.world_from_cam.linear();
-    s.gyro = st.angular_velocity + bg;
-    s.accel = r.transpose() * (st.acceleration - GravityWorld()) + ba;
+    s.gyro = imu_from_cam * st.angular_velocity + bg;
+    s.accel = imu_from_cam * r.transpose() * (st.acceleration - GravityWorld()) + ba;
     // Always draw, so that the noise of sample k does not depend on whether noise is enabled.
     // One draw per statement, z to x (see NormalVector), so that the noise is the same whatever the
     // compiler's order of evaluating arguments.

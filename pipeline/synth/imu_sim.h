@@ -12,7 +12,7 @@ namespace recon::synth {
 // Gravity in the world frame of scene.h (z up), m/s^2.
 inline Eigen::Vector3d GravityWorld() { return {0, 0, -9.81}; }
 
-// One IMU sample in the IMU frame, which is the camera frame (identity extrinsic).
+// One IMU sample in the IMU frame: the camera frame, unless synth.imu_mount_deg rotates it.
 struct ImuSample {
   double t = 0;                                     // s from the first frame
   Eigen::Vector3d gyro = Eigen::Vector3d::Zero();   // rad/s

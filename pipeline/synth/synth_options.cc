@@ -50,6 +50,11 @@ void SynthOptions::Describe(OptionVisitor& v) {
   v.Field("shake", &shake, Range(0, 0.05).Doc("hand-shake amplitude of the position, m"));
   v.Field("shake_angle_deg", &shake_angle_deg,
           Range(0, 3).Doc("hand-shake amplitude of the orientation, degrees").RenamedFrom("shake_angle"));
+  v.Field("sway_deg", &sway_deg, Range(0, 30).Doc("fast rotation: pitch and roll swings at ~1 and ~1.3 Hz, degrees"));
+  v.Field("imu_mount_deg", &imu_mount_deg,
+          Range(0, 180).Doc("IMU rotated from the camera about (1, 2, 2)/3 while declared aligned, degrees"));
+  v.Field("imu_time_offset", &imu_time_offset,
+          Range(-1, 1).Doc("s each IMU sample is stamped after the moment it measured (declared 0)"));
   v.Field("png_level", &png_level, NotInKey(Range(0, 9)).Doc("PNG compression level"));
   v.Field("depth_width", &depth_width,
           Range(0, 8192).Doc("depth camera of its own: image width, px (0 = depth registered to colour)"));
@@ -97,6 +102,10 @@ Eigen::Isometry3d SynthOptions::ColourFromDepth() const {
   T.linear() = Eigen::AngleAxisd(depth_yaw_deg * 3.141592653589793 / 180.0, Eigen::Vector3d::UnitY()).toRotationMatrix();
   T.translation() = Eigen::Vector3d(depth_baseline, 0, 0);
   return T;
+}
+
+Eigen::Matrix3d SynthOptions::CamFromImuRotation() const {
+  return Eigen::AngleAxisd(imu_mount_deg * 3.141592653589793 / 180.0, Eigen::Vector3d(1, 2, 2) / 3.0).toRotationMatrix();
 }
 
 bool SynthOptions::IsDropped(int i) const { return InInterval(i / fps, drop_start, drop_duration); }

@@ -40,6 +40,11 @@ struct SynthOptions {
   double lap_duration = 0;       // s per lap of the loop; 0 = the whole session (it ends where it starts)
   double shake = 0.004;          // hand-shake amplitude of the position, m
   double shake_angle_deg = 0.3;      // hand-shake amplitude of the orientation, degrees
+  double sway_deg = 0;           // fast rotation: extra pitch and roll swings of this amplitude at ~1 and ~1.3 Hz, deg
+  // A real IMU as it comes: mounted in a frame of its own and stamped by a clock of its own, while
+  // session.yaml declares it aligned with the camera and synchronised (what a TUM accelerometer.txt says).
+  double imu_mount_deg = 0;      // the IMU frame rotated from the camera's by this angle about (1, 2, 2)/3, deg
+  double imu_time_offset = 0;    // s: each IMU sample is stamped this much after the moment it measured
   int png_level = 1;             // PNG compression level 0..9 (does not change the decoded images)
   // A depth camera of its own (depth_width > 0), as a Kinect v2 or a raw Kinect v1: depth is rendered
   // from it and session.yaml gets depth_camera: and depth_to_colour:. 0: depth registered to colour.
@@ -62,6 +67,8 @@ struct SynthOptions {
   bool HasDepthCamera() const { return depth_width > 0; }
   Intrinsics DepthCamera() const;
   Eigen::Isometry3d ColourFromDepth() const;
+  // The IMU's true rotation into the camera (imu_mount_deg about (1, 2, 2)/3).
+  Eigen::Matrix3d CamFromImuRotation() const;
   // Session duration: time of the last frame slot, s.
   double Duration() const { return (frames - 1) / fps; }
   // Frame slot i is dropped / blacked out (by its time i/fps).

@@ -80,6 +80,12 @@ Trajectory::Trajectory(const SynthOptions& o)
     w->Add(0.4 * o.shake, cycles(3.7 + offset_hz), p, phase());
     offset_hz += 0.15;
   }
+  // Fast rotation, drawn last so that sessions without it keep every phase above.
+  if (o.sway_deg > 0) {
+    const double sway = o.sway_deg * kTwoPi / 360.0;
+    pitch_.Add(sway, cycles(1.0), p, phase());
+    roll_.Add(sway, cycles(1.3), p, phase());
+  }
 }
 
 Eigen::Isometry3d Trajectory::WorldFromCam(double t) const { return State(t).world_from_cam; }
