@@ -75,7 +75,7 @@ cloud:
 # registration: consecutive frame pairs, predicted (IMU / motion), chained.
 registration:
   mode: combined                   # 2d (ORB + RANSAC) | 3d (global registration + ICP) | combined
-  prediction: auto                 # pose prediction: auto (imu if present, else motion) | imu | motion | none
+  prediction: auto                 # pose prediction: auto (imu with a gyro, else motion) | imu | motion | none
   window_matching: true            # match within the predicted window (else brute force)
   second_neighbour: on_failure     # also register (i, i+2): on_failure | always | never
   fusion: auto                     # auto (vote when the session has a gyro) | vote (2d, 3d, IMU trust vote) | none (vision only)
@@ -217,7 +217,9 @@ optimisation:
   function_tolerance: 1e-08        # relative cost change that ends a solve
   imu_factors: false               # add preintegrated IMU edges between keyframes (sessions the registration fused with a gyro)
   gravity_factors: auto            # roll/pitch edges from the accelerometer: auto = accelerometer-only sessions
-  gravity_sigma_deg: 3             # std dev of one window's gravity direction, deg
+  gravity_sigma_deg: 3             # std dev of one window's gravity direction (at least), and the tilt a quasi-static window may make, deg
+  gravity_alignment: vision        # accelerometer-to-camera rotation and time offset: estimated from vision | declared (session.yaml)
+  gravity_max_time_offset: 0.1     # s: accelerometer time offsets searched in [-max, +max] by the vision alignment
   gravity_window: 0.2              # s of accelerometer samples around a keyframe
   gravity_max_force_error: 0.5     # m/s^2: windows whose mean force is farther from 9.81 are skipped
 

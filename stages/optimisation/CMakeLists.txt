@@ -9,5 +9,5 @@ recon_add_module(stage_optimisation_core
 
 recon_add_module(stage_optimisation
   SOURCES optimisation_stage.cc
-  PUBLIC_DEPS stage_optimisation_core stage_loop_closure stage_registration recon_stage
+  PUBLIC_DEPS stage_optimisation_core stage_loop_closure stage_registration stage_imu recon_stage
   PRIVATE_DEPS fmt::fmt)

@@ -10,6 +10,7 @@
 
 #include "pipeline/core/rigid.h"
 #include "pipeline/stage/cached_item.h"
+#include "stages/imu/accel_alignment.h"
 #include "stages/imu/preintegration.h"
 #include "stages/optimisation/anchoring.h"
 
@@ -174,41 +175,110 @@ void OptimisationStage::AddGravityEdges() {
   gravity_ = {{"enabled", false}, {"edges", 0}, {"skipped", 0}};
   const SessionInfo& session = *session_;
   const bool accel_only = !session.imu.empty() && !session.imu_has_gyro;
-  const bool on = options_.gravity_factors == "on" || (options_.gravity_factors == "auto" && accel_only);
+  const bool forced = options_.gravity_factors == "on";
+  const bool on = forced || (options_.gravity_factors == "auto" && accel_only);
   if (!on || session.imu.empty() || initial_.nodes.size() < 2) {
     gravity_["reason"] = session.imu.empty() ? "no IMU" : !on ? "off for this session (gravity_factors)" : "one keyframe";
     return;
   }
-  gravity_["enabled"] = true;
   constexpr double kGravity = 9.81;
-  const auto direction = [&](double t) {
-    const GravityDirection g = GravityDirectionInCamera(session.imu, t, options_.gravity_window, session.cam_from_imu,
-                                                        session.imu_has_gyro);
-    const bool plausible = g.ok && std::abs(g.magnitude - kGravity) <= options_.gravity_max_force_error;
-    return plausible ? std::optional<Eigen::Vector3d>(g.direction) : std::nullopt;
-  };
-  // Gravity in the world frame: one window is a few degrees off (the camera's own acceleration), so
-  // not one keyframe's direction but the mean of R_w_k g_k over the keyframes before the first broken
-  // step, where the odometry's rotations are vision-based and continuous. The edges then run from
-  // the first node, whose frame is the world's.
-  std::vector<std::optional<Eigen::Vector3d>> seen(initial_.nodes.size());
-  for (size_t n = 0; n < initial_.nodes.size(); ++n) seen[n] = direction(initial_.nodes[n].t);
-  size_t first_broken_node = initial_.nodes.size();
-  const auto node_of = initial_.IndexById();
-  for (const PoseGraphEdge& e : initial_.edges)
-    if (e.type == "broken") first_broken_node = std::min(first_broken_node, node_of.at(e.i));
-  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-  int used = 0;
-  for (size_t n = 0; n <= std::min(first_broken_node, initial_.nodes.size() - 1); ++n)
-    if (seen[n]) sum += initial_.nodes[n].world_from_cam.linear() * *seen[n], ++used;
-  if (used == 0) {
-    gravity_["reason"] = "no keyframe window with a plausible gravity before the first broken step";
-    return;
+  // The vision stretch before the first broken step: its rotations are continuous, so they calibrate
+  // the accelerometer and fix gravity in the world frame.
+  size_t continuous = odometry_.size();
+  for (size_t k = 0; k < registration_->chain.size(); ++k)
+    if (registration_->chain[k].type == "broken") {
+      continuous = k + 1;
+      break;
+    }
+  continuous = std::min(continuous, odometry_.size());
+  Eigen::Matrix3d cam_from_accel = session.cam_from_imu.linear();
+  double time_offset = 0;
+  double sigma_deg = options_.gravity_sigma_deg;
+  std::optional<Eigen::Vector3d> gravity_world;  // unit, in the odometry's world frame
+  if (options_.gravity_alignment == "vision") {
+    std::vector<VisionPose> frames;
+    for (size_t k = 0; k < continuous; ++k) frames.push_back({odometry_[k].t, odometry_[k].world_from_cam});
+    AccelAlignmentOptions ao;
+    ao.window = options_.gravity_window;
+    ao.max_force_error = options_.gravity_max_force_error;
+    ao.max_turn_deg = options_.gravity_sigma_deg;
+    ao.max_time_offset = options_.gravity_max_time_offset;
+    const AccelAlignment al = AlignAccelerometer(session.imu, session.imu_has_gyro, frames, cam_from_accel, ao);
+    const Eigen::AngleAxisd aa(al.cam_from_accel);
+    gravity_["alignment"] = {{"ok", al.ok},
+                             {"estimated", al.estimated},
+                             {"f_statistic", al.f_statistic},
+                             {"windows", al.windows},
+                             {"quasi_static", al.quasi_static},
+                             {"inliers", al.inliers},
+                             {"time_offset_s", al.time_offset},
+                             {"sigma_deg", al.sigma_deg},
+                             {"rms_deg", al.rms_deg},
+                             {"raw_sigma_deg", al.raw_sigma_deg},
+                             {"declared_error_deg", al.prior_error_deg},
+                             {"tilt_range_deg", al.tilt_range_deg},
+                             {"cam_from_accel_axis_angle_deg",
+                              {aa.axis().x() * aa.angle() * 180 / M_PI, aa.axis().y() * aa.angle() * 180 / M_PI,
+                               aa.axis().z() * aa.angle() * 180 / M_PI}}};
+    if (!al.ok) gravity_["alignment"]["reason"] = al.reason;
+    if (al.ok) {
+      cam_from_accel = al.cam_from_accel;
+      time_offset = al.time_offset;
+      sigma_deg = std::max(sigma_deg, al.raw_sigma_deg);
+      gravity_world = al.gravity_world;
+    } else if (!forced) {
+      gravity_["reason"] = "accelerometer not aligned with vision: " + al.reason;
+      return;
+    }
   }
+  gravity_["enabled"] = true;
+  gravity_["sigma_deg"] = sigma_deg;
+  // A keyframe's window counts when its mean force is close to |g| and vision saw the camera turn by
+  // less than gravity_sigma_deg within it (the same quasi-static rule as the alignment).
+  std::map<int, size_t> position;  // session frame -> index into odometry_
+  for (size_t k = 0; k < registration_->frames.size(); ++k) position[static_cast<int>(registration_->frames[k])] = k;
+  const auto quasi_static = [&](int frame) {
+    const size_t k = position.at(frame);
+    if (!gravity_world || k == 0 || k + 1 >= odometry_.size()) return true;
+    const Eigen::Vector3d before = odometry_[k - 1].world_from_cam.linear().transpose() * *gravity_world;
+    const Eigen::Vector3d after = odometry_[k + 1].world_from_cam.linear().transpose() * *gravity_world;
+    const double tilt = std::atan2(before.cross(after).norm(), before.dot(after)) * 180 / M_PI;
+    return tilt / std::max(odometry_[k + 1].t - odometry_[k - 1].t, 1e-9) * options_.gravity_window <=
+           options_.gravity_sigma_deg;
+  };
+  const auto direction = [&](const PoseGraphNode& node) -> std::optional<Eigen::Vector3d> {
+    Eigen::Vector3d g;
+    double magnitude = 0;
+    if (!AccelWindowDirection(session.imu, session.imu_has_gyro, node.t + time_offset, options_.gravity_window,
+                              cam_from_accel, &g, &magnitude))
+      return std::nullopt;
+    if (std::abs(magnitude - kGravity) > options_.gravity_max_force_error) return std::nullopt;
+    if (!quasi_static(node.id)) return std::nullopt;
+    return g;
+  };
+  std::vector<std::optional<Eigen::Vector3d>> seen(initial_.nodes.size());
+  for (size_t n = 0; n < initial_.nodes.size(); ++n) seen[n] = direction(initial_.nodes[n]);
+  if (!gravity_world) {
+    // Declared alignment: gravity in the world frame as the mean of R_w_k g_k over the keyframes of the
+    // continuous stretch (one window is a few degrees off: the camera's own acceleration).
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    int used = 0;
+    const double end_t = odometry_[continuous - 1].t;
+    for (size_t n = 0; n < initial_.nodes.size() && initial_.nodes[n].t <= end_t; ++n)
+      if (seen[n]) sum += initial_.nodes[n].world_from_cam.linear() * *seen[n], ++used;
+    gravity_["world_from"] = used;
+    if (used == 0) {
+      gravity_["enabled"] = false;
+      gravity_["reason"] = "no keyframe window with a plausible gravity before the first broken step";
+      return;
+    }
+    gravity_world = sum.normalized();
+  }
+  // The edges run from the first node, whose frame is the world's.
   const PoseGraphNode& a = initial_.nodes[0];
-  const Eigen::Vector3d g0 = a.world_from_cam.linear().transpose() * sum.normalized();
+  const Eigen::Vector3d g0 = a.world_from_cam.linear().transpose() * *gravity_world;
   int edges = 0, skipped = 0;
-  const double sigma = options_.gravity_sigma_deg * M_PI / 180;
+  const double sigma = sigma_deg * M_PI / 180;
   for (size_t n = 1; n < initial_.nodes.size(); ++n) {
     const PoseGraphNode& b = initial_.nodes[n];
     if (!seen[n]) {
@@ -218,7 +288,6 @@ void OptimisationStage::AddGravityEdges() {
     initial_.edges.push_back(BuildGravityEdge(a.id, b.id, a.world_from_cam.inverse() * b.world_from_cam, g0, *seen[n], sigma));
     ++edges;
   }
-  gravity_["world_from"] = used;
   gravity_["edges"] = edges;
   gravity_["skipped"] = skipped;
 }

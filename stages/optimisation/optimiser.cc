@@ -34,7 +34,12 @@ void OptimiserOptions::Describe(OptionVisitor& v) {
           Any().Doc("add preintegrated IMU edges between keyframes (sessions the registration fused with a gyro)"));
   v.Field("gravity_factors", &gravity_factors,
           OneOf({"auto", "on", "off"}).Doc("roll/pitch edges from the accelerometer: auto = accelerometer-only sessions"));
-  v.Field("gravity_sigma_deg", &gravity_sigma_deg, Range(1e-3, 90).Doc("std dev of one window's gravity direction, deg"));
+  v.Field("gravity_sigma_deg", &gravity_sigma_deg, Range(1e-3, 90).Doc("std dev of one window's gravity direction (at least), and the turn a quasi-static window may make, deg"));
+  v.Field("gravity_alignment", &gravity_alignment,
+          OneOf({"vision", "declared"})
+              .Doc("accelerometer-to-camera rotation and time offset: estimated from vision, or as session.yaml declares"));
+  v.Field("gravity_max_time_offset", &gravity_max_time_offset,
+          Range(0, 5).Doc("s: accelerometer time offsets searched in [-max, +max] by the vision alignment"));
   v.Field("gravity_window", &gravity_window, Range(1e-3, 10).Doc("s of accelerometer samples around a keyframe"));
   v.Field("gravity_max_force_error", &gravity_max_force_error,
           Range(0, 100).Doc("m/s^2: windows whose mean force is farther from 9.81 are skipped"));

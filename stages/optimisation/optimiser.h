@@ -47,8 +47,14 @@ struct OptimiserOptions {
                                      // the first keyframe to every keyframe whose accelerometer window gives a
                                      // plausible gravity direction, constraining the relative roll and pitch
                                      // (rank 2: yaw and translation free). Built by the stage (BuildGravityEdge)
-  double gravity_sigma_deg = 3;      // std dev of one window's gravity direction, degrees: a hand-held camera's
-                                     // own acceleration (~0.4 m/s^2 on a walk) tilts the mean force by ~2-3 deg
+  double gravity_sigma_deg = 3;      // std dev of one window's gravity direction, degrees, at least: a hand-held
+                                     // camera's own acceleration (~0.4 m/s^2 on a walk) tilts the mean force by
+                                     // ~2-3 deg; a larger spread measured by the vision alignment replaces it. Also
+                                     // the most the camera may turn within a window for it to count (quasi-static)
+  std::string gravity_alignment = "vision";  // vision: the accelerometer's rotation into the camera and its time
+                                     // offset estimated from the visual odometry (accel_alignment.h), edges only
+                                     // where it succeeded; declared: session.yaml's cam_from_imu and no offset
+  double gravity_max_time_offset = 0.1;  // s: accelerometer time offsets searched in [-max, +max] (5 ms steps)
   double gravity_window = 0.2;       // s of accelerometer samples around a keyframe (no gyro: keep it short)
   double gravity_max_force_error = 0.5;  // m/s^2: windows whose mean force is farther than this from 9.81 are
                                      // skipped (the camera was accelerating)

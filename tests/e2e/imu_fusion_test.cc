@@ -146,15 +146,9 @@ double TiltErrorRmsDeg(const std::filesystem::path& groundtruth, const std::file
 // An accelerometer-only session (the TUM kind: accelerometer.txt, no gyro) with a 1 s blackout: the
 // motion model bridges the gap and tilts the trajectory; the gravity edges (optimisation.gravity_factors,
 // on by `auto` for such sessions) pull roll and pitch back. Loop closure is off so that only they act.
-TEST(ImuFusionTest, AccelerometerOnlySessionGravityEdgesBoundTheTilt) {
-  TempDir dir("recon-imu-accel-only");
-  const auto full = dir / "full";
-  ASSERT_EQ(Recon({"synth", full.string(), "--frames", "300", "--seed", "5", "--blackout", "4:1.0", "--set",
-                   "synth.width=320", "--set", "synth.height=240", "--set", "synth.fx=262.5", "--set", "synth.fy=262.5",
-                   "--set", "synth.cx=159.5", "--set", "synth.cy=119.5"})
-                .exit_code,
-            0);
-  const auto session = dir / "accel_only";
+// A TUM-style accelerometer-only copy of a synthetic session: imu.csv's accelerometer columns as
+// accelerometer.txt, no gyro. session.yaml keeps declaring the IMU aligned and synchronised.
+void MakeAccelerometerOnly(const std::filesystem::path& full, const std::filesystem::path& session) {
   CopyTree(full, session);
   std::string accel = "# timestamp ax ay az\n";
   for (const std::string& line : Lines(ReadFileOrDie(full / "imu.csv"))) {
@@ -173,6 +167,21 @@ TEST(ImuFusionTest, AccelerometerOnlySessionGravityEdgesBoundTheTilt) {
   ASSERT_NE(file, std::string::npos);
   yaml.replace(file, 13, "file: accelerometer.txt");
   WriteFileAtomic(session / "session.yaml", yaml);
+}
+
+const std::vector<std::string> kSmallSynth = {"--set", "synth.width=320",  "--set", "synth.height=240",
+                                              "--set", "synth.fx=262.5",   "--set", "synth.fy=262.5",
+                                              "--set", "synth.cx=159.5",   "--set", "synth.cy=119.5"};
+
+TEST(ImuFusionTest, AccelerometerOnlySessionGravityEdgesBoundTheTilt) {
+  TempDir dir("recon-imu-accel-only");
+  const auto full = dir / "full";
+  std::vector<std::string> synth = {"synth", full.string(), "--frames", "300", "--seed", "5", "--blackout", "4:1.0"};
+  synth.insert(synth.end(), kSmallSynth.begin(), kSmallSynth.end());
+  ASSERT_EQ(Recon(synth).exit_code, 0);
+  const auto session = dir / "accel_only";
+  MakeAccelerometerOnly(full, session);
+  if (HasFatalFailure()) return;
 
   const auto work = dir / "work";
   const std::vector<std::string> no_loops = {"loop_closure.enabled=false"};
@@ -196,6 +205,61 @@ TEST(ImuFusionTest, AccelerometerOnlySessionGravityEdgesBoundTheTilt) {
   EXPECT_LE(on.ate, off.ate * 1.05);
 }
 
+
+// A real accelerometer as it comes (issue: "real accelerometers"): mounted 20 degrees off the camera
+// and stamped 50 ms late, while session.yaml declares it aligned and synchronised. Trusting the
+// declaration tilts the trajectory; the alignment from vision (optimisation.gravity_alignment: vision)
+// finds the rotation and the offset, and its edges do no harm. With fast rotation no window is
+// quasi-static, the alignment declines and `auto` adds no edge. Loop closure is off so that only the
+// gravity edges act.
+TEST(ImuFusionTest, MisMountedAccelerometerIsAlignedFromVisionAndFastRotationTurnsItOff) {
+  TempDir dir("recon-imu-mounted");
+  const auto work = dir / "work";
+  struct Variant {
+    std::string name;
+    std::vector<std::string> synth;
+  };
+  const std::vector<Variant> variants = {
+      {"mounted", {"--set", "synth.imu_mount_deg=20", "--set", "synth.imu_time_offset=0.05"}},
+      {"fast", {"--set", "synth.imu_mount_deg=20", "--set", "synth.imu_time_offset=0.05", "--set", "synth.sway_deg=10"}}};
+  for (const Variant& v : variants) {
+    const auto full = dir / (v.name + "_full");
+    std::vector<std::string> synth = {"synth", full.string(), "--frames", "300", "--seed", "1"};
+    synth.insert(synth.end(), kSmallSynth.begin(), kSmallSynth.end());
+    synth.insert(synth.end(), v.synth.begin(), v.synth.end());
+    ASSERT_EQ(Recon(synth).exit_code, 0);
+    const auto session = dir / v.name;
+    MakeAccelerometerOnly(full, session);
+    if (HasFatalFailure()) return;
+    const RunOutcome off =
+        RunSession(session, work, v.name + "_off", {"loop_closure.enabled=false", "optimisation.gravity_factors=off"});
+    const RunOutcome declared = RunSession(session, work, v.name + "_declared",
+                                           {"loop_closure.enabled=false", "optimisation.gravity_alignment=declared"});
+    const RunOutcome aligned = RunSession(session, work, v.name + "_auto", {"loop_closure.enabled=false"});
+    ASSERT_TRUE(off.ran && declared.ran && aligned.ran) << off.err << declared.err << aligned.err;
+    const auto gravity = StageOf(aligned.run, "optimisation")["summary"]["gravity"];
+    const auto& alignment = gravity["alignment"];
+    std::printf("%s: ATE gravity off %.4f m, declared alignment %.4f m, vision alignment %.4f m; %s\n", v.name.c_str(),
+                off.ate, declared.ate, aligned.ate, gravity.dump().c_str());
+    RecordProperty(v.name + "_ate_off", std::to_string(off.ate));
+    RecordProperty(v.name + "_ate_declared", std::to_string(declared.ate));
+    RecordProperty(v.name + "_ate_auto", std::to_string(aligned.ate));
+    if (v.name == "mounted") {
+      ASSERT_EQ(alignment["ok"], true) << gravity.dump();
+      EXPECT_EQ(alignment["estimated"], true);
+      EXPECT_NEAR(alignment["declared_error_deg"].get<double>(), 20, 3);
+      EXPECT_NEAR(alignment["time_offset_s"].get<double>(), 0.05, 0.02);
+      EXPECT_GT(gravity["edges"].get<int>(), 10);
+      EXPECT_LE(aligned.ate, off.ate * 1.05);
+      EXPECT_GT(declared.ate, aligned.ate) << "the declared alignment should hurt here";
+    } else {
+      EXPECT_EQ(alignment["ok"], false) << gravity.dump();
+      EXPECT_EQ(gravity["enabled"], false);
+      EXPECT_EQ(gravity["edges"], 0);
+      EXPECT_EQ(aligned.ate, off.ate);
+    }
+  }
+}
 
 // Ten short sessions with random seeds and a random vision blackout or dropped-frame stretch (seeded
 // from a fixed master seed, so the test is reproducible): every session is run vision-only and fused.

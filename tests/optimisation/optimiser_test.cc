@@ -329,8 +329,12 @@ TEST(OptimiserOptions, CheckNamesTheField) {
   EXPECT_EQ(check(o), "gravity_sigma_deg");
   o = OptimiserOptions(), o.gravity_window = 0;
   EXPECT_EQ(check(o), "gravity_window");
+  o = OptimiserOptions(), o.gravity_alignment = "assumed";
+  EXPECT_EQ(check(o), "gravity_alignment");
+  o = OptimiserOptions(), o.gravity_max_time_offset = -0.1;
+  EXPECT_EQ(check(o), "gravity_max_time_offset");
   const auto names = FieldNames([&](OptionVisitor& v) { o.Describe(v); });
-  EXPECT_EQ(names.size(), 13u);
+  EXPECT_EQ(names.size(), 15u);
   OptimiserOptions a, b;
   b.loss = "huber";
   EXPECT_NE(CanonicalOf(a), CanonicalOf(b));
