@@ -47,7 +47,7 @@ void RegistrationOptions::Describe(OptionVisitor& v) {
   v.Field("mode", &mode,
           OneOf({"2d", "3d", "combined"}).Doc("2d (ORB + RANSAC) | 3d (global registration + ICP) | combined"));
   v.Field("prediction", &prediction,
-          OneOf({"auto", "imu", "motion", "none"}).Doc("pose prediction: auto (imu if present, else motion) | imu | motion | none"));
+          OneOf({"auto", "imu", "motion", "none"}).Doc("pose prediction: auto (imu with a gyro, else motion) | imu | motion | none"));
   v.Field("window_matching", &window_matching, Any().Doc("match within the predicted window (else brute force)"));
   v.Field("second_neighbour", &second_neighbour,
           OneOf({"on_failure", "always", "never"}).Doc("also register (i, i+2): on_failure | always | never"));
@@ -86,7 +86,11 @@ RegistrationStage::RegistrationStage(RunContext* ctx, const RegistrationInputs& 
   if (Uses3d(options)) canonical_ += "|" + CanonicalOf(global_) + "|" + CanonicalOf(icp_);
   if (options.prediction == "imu" && session.imu.empty())
     throw ConfigError("registration.prediction is 'imu' but the session has no IMU data (" + session.dir.string() + ")");
-  use_imu_ = !session.imu.empty() && (options.prediction == "imu" || options.prediction == "auto");
+  // auto takes the IMU only with a gyro: without one the rotation is the motion model's anyway, and the
+  // accelerometer's translation term, which removes gravity in the declared frame, drives a bridged
+  // stretch metres off when the accelerometer is not mounted as declared (docs/registration.md).
+  use_imu_ = !session.imu.empty() &&
+             (options.prediction == "imu" || (options.prediction == "auto" && session.imu_has_gyro));
   fuse_ = Fuses(options, session);
   if (fuse_) {
     fusion_.imu.Check();
