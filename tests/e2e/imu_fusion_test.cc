@@ -244,6 +244,8 @@ TEST(ImuFusionTest, MisMountedAccelerometerIsAlignedFromVisionAndFastRotationTur
     RecordProperty(v.name + "_ate_off", std::to_string(off.ate));
     RecordProperty(v.name + "_ate_declared", std::to_string(declared.ate));
     RecordProperty(v.name + "_ate_auto", std::to_string(aligned.ate));
+    // Without a gyro the prediction is the motion model's (registration.prediction auto).
+    EXPECT_EQ(StageOf(aligned.run, "registration")["summary"]["imu_prediction"], false);
     if (v.name == "mounted") {
       ASSERT_EQ(alignment["ok"], true) << gravity.dump();
       EXPECT_EQ(alignment["estimated"], true);
