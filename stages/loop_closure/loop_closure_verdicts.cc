@@ -131,6 +131,7 @@ LoopClosureResult LoopClosureStage::Decide(const std::vector<Candidate>& candida
 
   LoopClosureResult result;
   std::map<std::string, size_t> accepted_by, rejected_by;
+  std::vector<double> accepted_chi2;  // the accepted loops' Mahalanobis^2 against the odometry
   for (size_t k = 0; k < n; ++k) {
     const Candidate& c = candidates[k];
     const Edge& e = edges[k];
@@ -155,6 +156,7 @@ LoopClosureResult LoopClosureStage::Decide(const std::vector<Candidate>& candida
     if (!consistency_notes[k].empty()) j["consistency"] = consistency_notes[k];
     if (c.view) j["view"] = c.view->label;
     if (against_odometry[k] >= 0) j["odometry_mahalanobis2"] = against_odometry[k];
+    if (v.accepted && against_odometry[k] >= 0) accepted_chi2.push_back(against_odometry[k]);
     result.candidates.push_back(std::move(j));
     if (v.accepted) result.loops.push_back({e, c.sources, c.bow_score});
   }
@@ -167,6 +169,18 @@ LoopClosureResult LoopClosureStage::Decide(const std::vector<Candidate>& candida
                {"rejected", rejected_by},
                {"consistency", consistency},
                {"vocabulary_words", (*vocabulary_)->size()}};
+  // A calibration check of the registration's information (odometry and loop edges as registered):
+  // if it is right, each accepted loop's cycle with the odometry is chi-square with 6 degrees of
+  // freedom (median 5.35, p95 12.59), truncated at the consistency gate.
+  if (!accepted_chi2.empty()) {
+    std::sort(accepted_chi2.begin(), accepted_chi2.end());
+    const size_t m = accepted_chi2.size();
+    s.summary["odometry_chi2"] = {{"count", m},
+                                  {"median", m % 2 ? accepted_chi2[m / 2] : 0.5 * (accepted_chi2[m / 2 - 1] + accepted_chi2[m / 2])},
+                                  {"p95", accepted_chi2[std::min(m - 1, m * 95 / 100)]},
+                                  {"chi2_6_median", 5.348},
+                                  {"chi2_6_p95", 12.592}};
+  }
   return result;
 }
 

@@ -17,7 +17,7 @@ shutil.rmtree(cases, ignore_errors=True)
 # keeps the test short and is itself the --set whose arrival in the runs is checked.
 EXPORT_OFF = ["--set", "export.mesh=false", "--set", "export.octomap=false", "--set", "export.cloud=false"]
 COLUMNS = ["session", "frames", "ATE SE3 (m)", "ATE Sim3 (m)", "scale", "RPE (m)", "RPE (deg)", "odometry ATE (m)",
-           "loops acc/rej", "ms/frame"]
+           "loops acc/rej", "chi2 median", "ms/frame"]
 
 
 def accuracy(*args):
@@ -97,6 +97,14 @@ for entry in report["sessions"]:
     assert entry["loops_accepted"] + entry["loops_rejected"] == closure["candidates"], (entry, closure)
     assert row["loops acc/rej"] == f"{entry['loops_accepted']}/{entry['loops_rejected']}", row
     loops_found += entry["loops_accepted"]
+    # The calibration chi2: the BA probe's when BA ran, else the accepted loops' against the odometry.
+    probe = (next(s["summary"] for s in run["stages"] if s["name"] == "ba").get("calibration") or {}).get("median_chi2")
+    expected = (probe, "ba probe") if probe is not None else \
+        ((closure["odometry_chi2"]["median"], "loops") if "odometry_chi2" in closure else (None, None))
+    assert (entry["chi2_median"], entry["chi2_source"]) == expected, (entry, expected)
+    assert row["chi2 median"] == ("-" if expected[0] is None else f"{expected[0]:.2f} ({expected[1]})"), row
+    if entry["loops_accepted"] and probe is None:
+        assert closure["odometry_chi2"]["count"] == entry["loops_accepted"], closure
 assert loops_found > 0, "no loop closed on any sample session (fr3/cabinet goes around the cabinet)"
 
 # Two sessions named alike (links to fr1/desk's files in a/ and b/), one that fails, and one of them
