@@ -4,7 +4,7 @@ target_link_libraries(recon PRIVATE recon_pipeline recon_manifest recon_eval rec
                                     nlohmann_json::nlohmann_json)
 target_link_libraries(recon PRIVATE recon_report)
 target_sources(recon PRIVATE cmd_compare.cc cmd_batch.cc cmd_gc.cc cmd_overlay.cc)
-target_link_libraries(recon PRIVATE stage_decode opencv_imgcodecs opencv_imgproc)
+target_link_libraries(recon PRIVATE stage_decode opencv_imgproc)
 target_link_libraries(recon PRIVATE recon_compare)
 set_target_properties(recon PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
 # cloud.backend 'pcl' loads librecon_pcl.so from beside the binary (stages/features/cloud_pcl_backend.h).

@@ -5,7 +5,6 @@
 // lie on the colour image's edges on the right.
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include <cmath>
@@ -16,6 +15,7 @@
 #include "pipeline/config/config.h"
 #include "pipeline/core/error.h"
 #include "pipeline/core/fs.h"
+#include "pipeline/core/image_io.h"
 #include "pipeline/run/pipeline_config.h"
 #include "stages/decode/frame_decoder.h"
 
@@ -74,7 +74,7 @@ Action AddOverlayCommand(CLI::App* app, Logger* /*log*/) {
     const FrameDecoder decoder(session, config.decode);
     const DecodedFrame decoded = decoder.Decode(f);
     // The raw depth, as a registered session would be read (stretched to the colour image).
-    const cv::Mat raw = cv::imread((session.dir / f.depth).string(), cv::IMREAD_UNCHANGED);
+    const cv::Mat raw = DecodeImage(ReadInputFile(session.dir / f.depth));
     if (raw.empty()) throw InputError(FrameFileLabel(f, true) + ": cannot decode the image");
     cv::Mat raw_m, stretched;
     raw.convertTo(raw_m, CV_32F, 1.0 / session.depth_scale);
@@ -85,12 +85,8 @@ Action AddOverlayCommand(CLI::App* app, Logger* /*log*/) {
     far = std::max(far, near + 0.5);
     cv::Mat both;
     cv::hconcat(Blend(decoded.colour, stretched, near, far), Blend(decoded.colour, decoded.depth, near, far), both);
-    std::string ext = std::filesystem::path(a->out).extension().string();
-    if (ext != ".jpg" && ext != ".jpeg") ext = ".png";
-    std::vector<uchar> bytes;
-    if (!cv::imencode(ext, both, bytes, {cv::IMWRITE_JPEG_QUALITY, 85}))
-      throw IoError(a->out + ": cannot encode the image");
-    WriteFileAtomic(a->out, std::string(bytes.begin(), bytes.end()));
+    const std::string ext = std::filesystem::path(a->out).extension().string();
+    WriteFileAtomic(a->out, ext == ".jpg" || ext == ".jpeg" ? EncodeJpeg(both, 85) : EncodePng(both, 6));
     std::printf("%s\n", a->out.c_str());
     return 0;
   };

@@ -150,6 +150,26 @@ cv::Mat DecodeImage(std::string_view bytes) {
   return {};
 }
 
+std::string EncodeJpeg(const cv::Mat& image, int quality) {
+  if (image.empty() || image.dims != 2 || image.depth() != CV_8U || (image.channels() != 1 && image.channels() != 3))
+    throw IoError("JPEG encoding failed: only 8-bit grey or BGR images are supported");
+  const cv::Mat c = image.isContinuous() ? image : image.clone();
+  tjhandle tj = tjInitCompress();
+  if (tj == nullptr) throw IoError("JPEG encoding failed: cannot start the encoder");
+  unsigned char* buffer = nullptr;
+  unsigned long size = 0;
+  const bool grey = c.channels() == 1;
+  const int rc = tjCompress2(tj, c.data, c.cols, static_cast<int>(c.step[0]), c.rows, grey ? TJPF_GRAY : TJPF_BGR,
+                             &buffer, &size, grey ? TJSAMP_GRAY : TJSAMP_420, std::clamp(quality, 1, 100), 0);
+  std::string out;
+  if (rc == 0) out.assign(reinterpret_cast<const char*>(buffer), size);
+  const std::string error = rc == 0 ? "" : tjGetErrorStr2(tj);
+  tjFree(buffer);
+  tjDestroy(tj);
+  if (rc != 0) throw IoError("JPEG encoding failed: " + error);
+  return out;
+}
+
 std::string EncodePng(const cv::Mat& image, int level) {
   if (image.empty() || image.dims != 2) throw IoError("PNG encoding failed: empty image");
   if (image.depth() != CV_8U && image.depth() != CV_16U)

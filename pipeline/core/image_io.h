@@ -22,6 +22,10 @@ cv::Mat DecodeImage(std::string_view bytes);
 // Encodes an 8- or 16-bit image as PNG; level 0 (none) .. 9 (smallest). Throws IoError on failure.
 std::string EncodePng(const cv::Mat& image, int level);
 
+// Encodes an 8-bit BGR (CV_8UC3) or grey (CV_8UC1) image as JPEG, quality 1..100, 4:2:0 chroma.
+// Throws IoError on failure.
+std::string EncodeJpeg(const cv::Mat& image, int quality);
+
 // Encodes a CV_32FC1 depth image (metres, 0 or NaN invalid) as a single-channel float EXR ("Z"),
 // uncompressed or ZIP-compressed. The output is deterministic for equal input.
 std::string EncodeDepthExr(const cv::Mat& depth, bool compress = false);

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "pipeline/core/compress.h"
+#include "pipeline/core/error.h"
 #include "pipeline/core/fs.h"
 #include "tests/core/decode_compare.h"
 #include "tests/support/test_support.h"
@@ -139,6 +140,29 @@ TEST(ImageIoTest, PngRoundTrip16Bit) {
   ASSERT_EQ(back.type(), CV_16UC1);
   EXPECT_EQ(cv::norm(img, back, cv::NORM_INF), 0.0);
   EXPECT_TRUE(DecodeImage("garbage").empty());
+}
+
+// JPEG encoding (recon overlay's .jpg): what OpenCV decodes is the image within JPEG's loss, colour
+// and grey, and what cannot be JPEG is refused.
+TEST(ImageIoTest, JpegEncodesColourAndGreyWithinTheLoss) {
+  cv::Mat colour(48, 64, CV_8UC3), grey(48, 64, CV_8UC1);
+  for (int r = 0; r < colour.rows; ++r)
+    for (int c = 0; c < colour.cols; ++c) {
+      colour.at<cv::Vec3b>(r, c) = cv::Vec3b(static_cast<uchar>(4 * c), static_cast<uchar>(5 * r), 128);
+      grey.at<uchar>(r, c) = static_cast<uchar>(2 * r + 3 * c);
+    }
+  for (const cv::Mat& img : {colour, grey}) {
+    const std::string bytes = EncodeJpeg(img, 95);
+    const std::vector<uchar> buffer(bytes.begin(), bytes.end());
+    const cv::Mat back = cv::imdecode(buffer, cv::IMREAD_UNCHANGED);
+    ASSERT_EQ(back.type(), img.type());
+    ASSERT_EQ(back.size(), img.size());
+    cv::Mat diff;
+    cv::absdiff(img, back, diff);
+    EXPECT_LT(cv::mean(diff)[0], 3.0);
+  }
+  EXPECT_THROW(EncodeJpeg(cv::Mat(4, 4, CV_16UC1, cv::Scalar(1)), 90), IoError);
+  EXPECT_THROW(EncodeJpeg(cv::Mat(), 90), IoError);
 }
 
 }  // namespace
@@ -314,6 +338,7 @@ TEST(ImageIoTest, DamagedDepthBlobIsAnErrorNotACrash) {
 }  // namespace recon
 
 #include "pipeline/core/compress.h"
+#include "pipeline/core/error.h"
 
 namespace recon {
 namespace {
