@@ -245,28 +245,32 @@ AccelAlignment AlignAccelerometer(const std::vector<ImuSample>& samples, bool ha
   // replaces it only when it fits significantly better. Nested least squares with 4 more parameters
   // (rotation 3, offset 1) over 2 residuals per window: (RSS_declared - RSS) / (RSS / (2n - 6)) is
   // ~chi2(4) when the declared model is right; 13.28 is its 0.99 quantile.
-  std::vector<Pair> kept, declared;
-  for (size_t k = 0; k < best_pairs.size(); ++k)
-    if (best.residual_deg[k] <= gate) kept.push_back(best_pairs[k]);
-  for (const Pair& p : kept) {
+  std::vector<Pair> kept, declared;  // the estimate's inlier windows that also have one at tau = 0, and those
+  for (size_t k = 0; k < best_pairs.size(); ++k) {
+    if (best.residual_deg[k] > gate) continue;
+    const Pair& p = best_pairs[k];
     Eigen::Vector3d u;
     double magnitude = 0;
-    if (AccelWindowDirection(samples, has_gyro, frames[p.frame].t, o.window, Eigen::Matrix3d::Identity(), &u, &magnitude))
-      declared.push_back({magnitude * u, p.R_wc, p.a_w, p.frame});
+    if (!AccelWindowDirection(samples, has_gyro, frames[p.frame].t, o.window, Eigen::Matrix3d::Identity(), &u, &magnitude))
+      continue;
+    kept.push_back(p);
+    declared.push_back({magnitude * u, p.R_wc, p.a_w, p.frame});
   }
   Eigen::Vector3d g_declared = Eigen::Vector3d::Zero();
   for (const Pair& p : declared) g_declared += p.R_wc * prior * p.u + p.a_w;
-  g_declared.normalize();
   const auto rss = [](const std::vector<double>& r) {
     double sum = 0;
     for (double x : r) sum += (x / kDeg) * (x / kDeg);
     return sum;
   };
-  const std::vector<double> r_declared = Residuals(declared, prior, g_declared);
+  // Too few windows to test the declaration (or no gravity from it): the estimate stands.
+  const bool testable = static_cast<int>(declared.size()) >= o.min_windows && g_declared.norm() > 1e-9;
+  if (testable) g_declared.normalize();
+  const std::vector<double> r_declared = testable ? Residuals(declared, prior, g_declared) : std::vector<double>();
   const double rss_best = rss(Residuals(kept, best.R_ci, best.g_w));
   const double dof = std::max(2.0 * static_cast<double>(kept.size()) - 6, 1.0);
-  out.f_statistic = (rss(r_declared) - rss_best) / std::max(rss_best / dof, 1e-300);
-  out.estimated = declared.size() == kept.size() && out.f_statistic > 13.28;
+  out.f_statistic = testable ? (rss(r_declared) - rss_best) / std::max(rss_best / dof, 1e-300) : 0;
+  out.estimated = !testable || out.f_statistic > 13.28;
   if (!out.estimated) {
     best.R_ci = prior;
     best.g_w = g_declared;

@@ -1,6 +1,6 @@
 // The accelerometer's rotation into the camera and its time offset, estimated from the visual odometry
-// instead of assumed: a real sensor's accelerometer is mounted in a frame of its own (the Kinect's
-// accelerometer.txt is not in the optical frame) and stamped by a host clock of its own.
+// instead of assumed: a real sensor's accelerometer is mounted in a frame of its own (nothing says a
+// recording's accelerometer.txt is in the optical frame) and stamped by a host clock of its own.
 //
 // Model. Over a window around time t the accelerometer's mean specific force f (IMU frame, stamps
 // shifted by the offset tau) is gravity minus the camera's own mean acceleration a_w, which vision
@@ -54,7 +54,8 @@ struct AccelAlignment {
   double rms_deg = 0;            // rms of the residual angles of the inliers
   double raw_sigma_deg = 0;      // the same spread without the vision acceleration: one window's own error
   double prior_error_deg = 0;    // angle between R_ci and the rotation the session declared
-  bool estimated = false;        // R_ci and tau are the estimate; false: the declared rotation and no offset
+  bool estimated = false;        // R_ci and tau are the estimate (also when too few windows test the declaration);
+                                 // false: the declared rotation and no offset
                                  // fit as well (the estimate was not significantly better), so they are kept
   double f_statistic = 0;        // (RSS_declared - RSS) / (RSS / (2n - 6)), against chi2(4)'s 0.99 quantile 13.28
   double tilt_range_deg = 0;     // largest angle between two inlier gravity directions in the camera:
