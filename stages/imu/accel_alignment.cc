@@ -143,6 +143,12 @@ bool MeanAcceleration(const std::vector<VisionPose>& frames, double t, double wi
 
 }  // namespace
 
+double GravityTiltRateDegPerS(const Eigen::Matrix3d& world_from_cam_before, double t_before,
+                              const Eigen::Matrix3d& world_from_cam_after, double t_after, const Eigen::Vector3d& g_w) {
+  return AngleDeg(world_from_cam_before.transpose() * g_w, world_from_cam_after.transpose() * g_w) /
+         std::max(t_after - t_before, 1e-9);
+}
+
 bool AccelWindowDirection(const std::vector<ImuSample>& samples, bool has_gyro, double t, double window,
                           const Eigen::Matrix3d& cam_from_accel, Eigen::Vector3d* direction, double* magnitude) {
   Eigen::Isometry3d cam_from_imu = Eigen::Isometry3d::Identity();
@@ -205,9 +211,8 @@ AccelAlignment AlignAccelerometer(const std::vector<ImuSample>& samples, bool ha
   const Fit first = fit_from(all, AxisRotations());
   std::vector<size_t> still;
   for (size_t k : at) {
-    const Eigen::Vector3d before = frames[k - 1].world_from_cam.linear().transpose() * first.g_w;
-    const Eigen::Vector3d after = frames[k + 1].world_from_cam.linear().transpose() * first.g_w;
-    const double rate = AngleDeg(before, after) / std::max(frames[k + 1].t - frames[k - 1].t, 1e-9);
+    const double rate = GravityTiltRateDegPerS(frames[k - 1].world_from_cam.linear(), frames[k - 1].t,
+                                               frames[k + 1].world_from_cam.linear(), frames[k + 1].t, first.g_w);
     if (rate * o.window <= o.max_turn_deg) still.push_back(k);
   }
   if (static_cast<int>(still.size()) < o.min_windows) {

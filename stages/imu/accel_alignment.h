@@ -72,6 +72,11 @@ AccelAlignment AlignAccelerometer(const std::vector<ImuSample>& samples, bool ha
                                   const std::vector<VisionPose>& frames, const Eigen::Matrix3d& prior,
                                   const AccelAlignmentOptions& options);
 
+// How fast gravity (g_w, world) moved in the camera between two vision rotations, deg/s: the
+// quasi-static test of a window (a turn about gravity does not move it).
+double GravityTiltRateDegPerS(const Eigen::Matrix3d& world_from_cam_before, double t_before,
+                              const Eigen::Matrix3d& world_from_cam_after, double t_after, const Eigen::Vector3d& g_w);
+
 // Unit gravity direction in the camera (-mean force rotated by R_ci) of the window at camera time t,
 // and the window's mean force magnitude; false when the window has fewer than two samples.
 bool AccelWindowDirection(const std::vector<ImuSample>& samples, bool has_gyro, double t, double window,

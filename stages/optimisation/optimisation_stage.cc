@@ -233,17 +233,17 @@ void OptimisationStage::AddGravityEdges() {
   }
   gravity_["enabled"] = true;
   gravity_["sigma_deg"] = sigma_deg;
-  // A keyframe's window counts when its mean force is close to |g| and vision saw the camera turn by
-  // less than gravity_sigma_deg within it (the same quasi-static rule as the alignment).
+  // A keyframe's window counts when its mean force is close to |g| and vision saw gravity move in the
+  // camera by less than gravity_sigma_deg within it (the alignment's quasi-static rule; with the
+  // declared alignment there is no vision gravity to test, and every window counts as before).
   std::map<int, size_t> position;  // session frame -> index into odometry_
   for (size_t k = 0; k < registration_->frames.size(); ++k) position[static_cast<int>(registration_->frames[k])] = k;
   const auto quasi_static = [&](int frame) {
     const size_t k = position.at(frame);
     if (!gravity_world || k == 0 || k + 1 >= odometry_.size()) return true;
-    const Eigen::Vector3d before = odometry_[k - 1].world_from_cam.linear().transpose() * *gravity_world;
-    const Eigen::Vector3d after = odometry_[k + 1].world_from_cam.linear().transpose() * *gravity_world;
-    const double tilt = std::atan2(before.cross(after).norm(), before.dot(after)) * 180 / M_PI;
-    return tilt / std::max(odometry_[k + 1].t - odometry_[k - 1].t, 1e-9) * options_.gravity_window <=
+    return GravityTiltRateDegPerS(odometry_[k - 1].world_from_cam.linear(), odometry_[k - 1].t,
+                                  odometry_[k + 1].world_from_cam.linear(), odometry_[k + 1].t, *gravity_world) *
+               options_.gravity_window <=
            options_.gravity_sigma_deg;
   };
   const auto direction = [&](const PoseGraphNode& node) -> std::optional<Eigen::Vector3d> {
