@@ -13,7 +13,7 @@
 namespace recon::synth {
 
 // What a random stream is for; part of its key so that two purposes never share numbers.
-enum class Stream : uint64_t { kScene = 1, kTexture = 2, kTrajectory = 3, kDepthNoise = 4, kImu = 5 };
+enum class Stream : uint64_t { kScene = 1, kTexture = 2, kTrajectory = 3, kDepthNoise = 4, kImu = 5, kImageNoise = 6 };
 
 // SplitMix64 finaliser: a bijective, well-mixing 64-bit hash.
 inline uint64_t Mix64(uint64_t x) {

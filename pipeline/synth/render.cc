@@ -81,6 +81,17 @@ cv::Mat ApplyDepthNoise(const cv::Mat& depth, const cv::Mat& cos_incidence, cons
   return out;
 }
 
+void AddImageNoise(cv::Mat* bgr, double sigma, uint64_t seed, int frame_index, int camera) {
+  if (sigma <= 0) return;
+  tbb::parallel_for(0, bgr->rows, [&](int y) {
+    Rng rng(StreamSeed(seed, Stream::kImageNoise,
+                       {static_cast<uint64_t>(frame_index), static_cast<uint64_t>(camera), static_cast<uint64_t>(y)}));
+    uint8_t* row = bgr->ptr<uint8_t>(y);
+    for (int i = 0; i < bgr->cols * 3; ++i)
+      row[i] = static_cast<uint8_t>(std::clamp(std::round(row[i] + sigma * rng.Normal()), 0.0, 255.0));
+  });
+}
+
 cv::Mat DepthToTum16(const cv::Mat& depth) {
   cv::Mat out(depth.size(), CV_16UC1);
   for (int y = 0; y < depth.rows; ++y) {

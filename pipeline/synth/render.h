@@ -32,6 +32,10 @@ void RenderFrame(const Scene& scene, const Intrinsics& camera, const Eigen::Isom
 cv::Mat ApplyDepthNoise(const cv::Mat& depth, const cv::Mat& cos_incidence, const SynthOptions& options,
                         int frame_index);
 
+// Gaussian noise of `sigma` grey levels on every channel of a CV_8UC3 image, rounded and clamped;
+// each row's stream keyed by (seed, frame_index, camera, row).
+void AddImageNoise(cv::Mat* bgr, double sigma, uint64_t seed, int frame_index, int camera);
+
 // Metres (CV_32FC1; 0 or NaN invalid) to TUM 16-bit depth (CV_16UC1, kDepthScale per metre, 0 invalid).
 cv::Mat DepthToTum16(const cv::Mat& depth);
 

@@ -65,6 +65,9 @@ void SynthOptions::Describe(OptionVisitor& v) {
   v.Field("depth_cy", &depth_cy, Any().Doc("depth camera principal point y, px"));
   v.Field("depth_baseline", &depth_baseline, Range(-0.5, 0.5).Doc("depth camera centre along colour x, m"));
   v.Field("depth_yaw_deg", &depth_yaw_deg, Range(-30, 30).Doc("depth camera rotation about colour y, degrees"));
+  v.Field("stereo_baseline", &stereo_baseline,
+          Range(0, 2).Doc("m: a rectified stereo pair with this baseline instead of colour + depth (0 = RGB-D)"));
+  v.Field("image_noise", &image_noise, Range(0, 50).Doc("Gaussian noise on the colour images, grey levels (0 = none)"));
 }
 
 void SynthOptions::Check() const {
@@ -86,6 +89,8 @@ void SynthOptions::Check() const {
     if (!(depth_cx >= 0 && depth_cx <= depth_width)) throw OptionError("depth_cx", "must lie in [0, depth_width]");
     if (!(depth_cy >= 0 && depth_cy <= depth_height)) throw OptionError("depth_cy", "must lie in [0, depth_height]");
   }
+  if (IsStereo() && HasDepthCamera())
+    throw OptionError("stereo_baseline", "a stereo rig has no depth camera: leave depth_width at 0");
   int written = 0;
   for (int i = 0; i < frames; ++i) written += IsDropped(i) ? 0 : 1;
   if (written == 0) throw OptionError("drop_duration", "drops every frame of the session");

@@ -56,6 +56,11 @@ struct SynthOptions {
   double depth_cy = 0;           // px
   double depth_baseline = 0.05;  // the depth camera's centre along the colour camera's x axis, m
   double depth_yaw_deg = 0;      // its rotation about the colour camera's y axis, degrees
+  // A stereo rig instead of an RGB-D camera (stereo_baseline > 0): a left and a right image per frame
+  // (the right camera this far along the left one's x axis, parallel: a rectified pair), no depth,
+  // written as a left/ right/ times.txt calib.yaml session.
+  double stereo_baseline = 0;    // m
+  double image_noise = 0;        // Gaussian noise on the colour images, grey levels (0 = none)
 
   void Describe(OptionVisitor& v);
   // Cross-field checks; throws OptionError(field, message).
@@ -65,6 +70,7 @@ struct SynthOptions {
   Intrinsics Camera() const;
   // The depth camera, when it is one of its own (depth_width > 0), and its pose in the colour camera.
   bool HasDepthCamera() const { return depth_width > 0; }
+  bool IsStereo() const { return stereo_baseline > 0; }
   Intrinsics DepthCamera() const;
   Eigen::Isometry3d ColourFromDepth() const;
   // The IMU's true rotation into the camera (imu_mount_deg about (1, 2, 2)/3).
