@@ -33,6 +33,22 @@ decode:
   stride: 1                        # use every n-th associated frame
   fps: 30                          # Hz, frame rate for layouts without timestamps (Open3D/Redwood)
   colour_scale: 1                  # scale of the decoded colour and depth, e.g. 0.5 for 1920x1080 colour (1 = as recorded)
+  mode: auto                       # session kind: auto (from the layout) | rgbd | stereo
+  groundtruth_frame: auto          # EuRoC ground truth: auto (= body, moved into cam0 by its T_BS) | body | camera
+
+# decode, stereo sessions: rectified pair -> depth (docs/stereo.md).
+stereo:
+  method: sgbm                     # sgbm (dense semi-global matching) | sparse (ORB matches along the rows)
+  min_depth: 0.3                   # m, the nearest depth searched: sets the disparity range f b / min_depth
+  block_size: 5                    # px, odd: SGBM's matching block
+  uniqueness: 10                   # %: the best match must beat the second best by this margin
+  lr_max_diff: 1                   # px: left-right consistency check of SGBM (-1 = off)
+  speckle_window: 100              # px: disparity blobs smaller than this are removed (0 = off)
+  speckle_range: 2                 # px: disparity variation allowed within one blob
+  disparity_sigma: 0.25            # px: disparity noise of the depth noise model, sigma_z = z^2 sigma_d / (f b)
+  refine_corners: true             # sgbm: corners take the sparse matcher's sub-pixel disparity where both agree within 1 px
+  sparse_features: 2000            # sparse: ORB keypoints per image
+  sparse_radius: 2                 # sparse: px, each matched keypoint's depth covers this radius
 
 # depth_filter: invalid-aware median filter with salt-and-pepper peak removal.
 depth_filter:
@@ -74,7 +90,7 @@ cloud:
 
 # registration: consecutive frame pairs, predicted (IMU / motion), chained.
 registration:
-  mode: combined                   # 2d (ORB + RANSAC) | 3d (global registration + ICP) | combined
+  mode: auto                       # auto (combined; 2d for stereo sessions) | 2d (ORB + RANSAC) | 3d (global registration + ICP) | combined
   prediction: auto                 # pose prediction: auto (imu with a gyro, else motion) | imu | motion | none
   window_matching: true            # match within the predicted window (else brute force)
   second_neighbour: on_failure     # also register (i, i+2): on_failure | always | never

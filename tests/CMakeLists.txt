@@ -35,6 +35,8 @@ recon_add_test(decode_test LABELS fast SOURCES decode/session_reader_test.cc dec
   DEPS stage_decode stage_depth_filter opencv_imgcodecs)
 recon_add_test(depth_registration_test LABELS fast SOURCES decode/depth_registration_test.cc
   DEPS stage_decode recon_synth recon_test_support opencv_imgproc)
+recon_add_test(stereo_test LABELS fast SOURCES decode/stereo_test.cc
+  DEPS stage_decode recon_synth recon_test_support opencv_imgproc opencv_calib3d)
 recon_add_test(run_test LABELS fast SOURCES run/pipeline_config_test.cc run/add_stage_test.cc DEPS recon_pipeline recon_test_support yaml-cpp)
 # The run manifest module: run.json files the real pipeline writes (complete, --until, no ground
 # truth, failed) written back byte for byte; old files; wrong-typed fields.

@@ -59,7 +59,8 @@ Action AddOverlayCommand(CLI::App* app, Logger* /*log*/) {
   };
   auto a = std::make_shared<Args>();
   app->add_option("session", a->session, "session folder")->required();
-  app->add_option("--out", a->out, "image to write, PNG or .jpg (left: as if registered; right: registered by decode)")
+  app->add_option("--out", a->out, "image to write, PNG or .jpg (left: as if registered; right: registered by decode. Stereo: left "
+                  "the rectified pair as a red-cyan anaglyph, right the depth from it)")
       ->required();
   app->add_option("--frame", a->frame, "frame number (0 = the first)")->capture_default_str();
   app->add_option("--config", a->config, "YAML config file (its decode: section applies)");
@@ -73,16 +74,36 @@ Action AddOverlayCommand(CLI::App* app, Logger* /*log*/) {
     const FrameRecord& f = session.frames[a->frame];
     const FrameDecoder decoder(session, config.decode);
     const DecodedFrame decoded = decoder.Decode(f);
+    const double near = 0.3;  // the false colour's range: 0.3 m to the farthest registered depth
+    double far = 0;
+    cv::minMaxLoc(decoded.depth, nullptr, &far);
+    far = std::max(far, near + 0.5);
+    if (session.stereo) {
+      // The rectification check: the rectified pair as a red-cyan anaglyph (a point must only move
+      // along its row), beside the depth from the pair.
+      const StereoRig& rig = *session.stereo;
+      cv::Mat right = DecodeImage(ReadInputFile(session.dir / f.right)), r, l;
+      if (right.empty()) throw InputError(f.right + " (" + f.right_line + "): cannot decode the image");
+      if (rig.needs_remap) cv::remap(right, r, rig.map_rx, rig.map_ry, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
+      else r = right;
+      if (r.channels() == 3) cv::cvtColor(r, r, cv::COLOR_BGR2GRAY);
+      cv::cvtColor(decoded.colour, l, cv::COLOR_BGR2GRAY);
+      if (r.size() != l.size()) throw InputError(f.right + ": the right image's size differs from the left one's");
+      cv::Mat anaglyph;
+      cv::merge(std::vector<cv::Mat>{r, r, l}, anaglyph);  // BGR: left in red, right in cyan
+      cv::Mat both;
+      cv::hconcat(anaglyph, Blend(decoded.colour, decoded.depth, near, far), both);
+      const std::string ext = std::filesystem::path(a->out).extension().string();
+      WriteFileAtomic(a->out, ext == ".jpg" || ext == ".jpeg" ? EncodeJpeg(both, 85) : EncodePng(both, 6));
+      std::printf("%s\n", a->out.c_str());
+      return 0;
+    }
     // The raw depth, as a registered session would be read (stretched to the colour image).
     const cv::Mat raw = DecodeImage(ReadInputFile(session.dir / f.depth));
     if (raw.empty()) throw InputError(FrameFileLabel(f, true) + ": cannot decode the image");
     cv::Mat raw_m, stretched;
     raw.convertTo(raw_m, CV_32F, 1.0 / session.depth_scale);
     cv::resize(raw_m, stretched, decoded.colour.size(), 0, 0, cv::INTER_NEAREST);
-    const double near = 0.3;  // the false colour's range: 0.3 m to the farthest registered depth
-    double far = 0;
-    cv::minMaxLoc(decoded.depth, nullptr, &far);
-    far = std::max(far, near + 0.5);
     cv::Mat both;
     cv::hconcat(Blend(decoded.colour, stretched, near, far), Blend(decoded.colour, decoded.depth, near, far), both);
     const std::string ext = std::filesystem::path(a->out).extension().string();

@@ -200,6 +200,13 @@ RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const Co
   if (const int swept = cache.SweepStaleTemporaries())
     log->Info("removed {} unfinished cache entr{} left by interrupted runs", swept, swept == 1 ? "y" : "ies");
   RunContext ctx(&cache, log, cfg.run.threads, req.force);
+  // The session's depth noise model, for every stage that weighs or thresholds by depth noise.
+  PipelineConfig stage_cfg = cfg;
+  const DepthNoise noise = SessionDepthNoise(session, cfg.decode);
+  stage_cfg.icp.depth_noise = stage_cfg.ransac.depth_noise = stage_cfg.ba.depth_noise = noise;
+  stage_cfg.registration.mode = RegistrationStage::ResolvedMode(cfg.registration, session);
+  if (cfg.registration.mode == "auto" && session.stereo)
+    log->Info("stereo session: registration.mode auto is 2d (feature-based; ICP on matched depth is biased)");
   // Everything is written into a staging folder, published as runs/NAME only when the run succeeds.
   RunFolder folder(req.work_dir / "runs", name);
   const std::filesystem::path& out = folder.staging();
@@ -269,7 +276,7 @@ RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const Co
   };
 
   try {
-    StageStep step{ctx, cfg, results, out, m, shard ? shard->decode_range : std::nullopt,
+    StageStep step{ctx, stage_cfg, results, out, m, shard ? shard->decode_range : std::nullopt,
                    shard ? shard->pairs : std::nullopt};
     for (size_t i = 0; i <= last; ++i) {
       stage = stages[i].decl.name;

@@ -14,6 +14,8 @@ ConfigLoader MakeConfigLoader(PipelineConfig* c) {
   return ConfigLoader({
       MakeSection("run", "How the run executes (no effect on results or cache keys).", &c->run),
       MakeSection("decode", "decode: session folder -> frames (depth in metres, undistorted colour).", &c->decode),
+      MakeSection("stereo", "decode, stereo sessions: rectified pair -> depth (semi-global or sparse matching).",
+                  &c->decode.stereo),
       MakeSection("depth_filter", "depth_filter: invalid-aware median filter with salt-and-pepper peak removal.",
                   &c->depth_filter),
       MakeSection("features", "features: ORB keypoints + rBRIEF descriptors per frame, back-projected to 3D.",

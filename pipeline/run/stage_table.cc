@@ -7,7 +7,21 @@
 namespace recon {
 namespace {
 
-nlohmann::json SessionToJson(const SessionInfo& s, const Intrinsics& decoded) {
+nlohmann::json StereoToJson(const SessionInfo& s, const DecodeOptions& o) {
+  if (!s.stereo) return nullptr;
+  const StereoRig& rig = *s.stereo;
+  const Eigen::AngleAxisd turn(rig.rect_from_left);
+  return {{"calibration", s.stereo_calibration},
+          {"baseline_m", rig.baseline},
+          {"rectified_by_decode", rig.needs_remap},
+          {"rectification_rotation_deg", turn.angle() * 180 / M_PI},
+          {"method", o.stereo.method},
+          {"disparities", StereoDisparities(rig, o.stereo)},
+          {"disparity_sigma_px", o.stereo.disparity_sigma},
+          {"depth_sigma_at_1m", rig.DepthSigma(1.0, o.stereo.disparity_sigma)}};
+}
+
+nlohmann::json SessionToJson(const SessionInfo& s, const Intrinsics& decoded, const DecodeOptions& o) {
   const Intrinsics& k = s.intrinsics;
   return {{"path", s.dir.string()},
           {"name", s.name},
@@ -25,7 +39,8 @@ nlohmann::json SessionToJson(const SessionInfo& s, const Intrinsics& decoded) {
                                      : nlohmann::json{{"file", s.imu_file},
                                                       {"samples", s.imu.size()},
                                                       {"gyro", s.imu_has_gyro}}},
-          {"groundtruth", s.groundtruth_file.empty() ? nlohmann::json(nullptr) : nlohmann::json(s.groundtruth_file)}};
+          {"groundtruth", s.groundtruth_file.empty() ? nlohmann::json(nullptr) : nlohmann::json(s.groundtruth_file)},
+          {"stereo", StereoToJson(s, o)}};
 }
 
 // Each step below runs one stage on the results before it and writes the stage's files.
@@ -34,7 +49,7 @@ void StepDecode(StageStep& s) {
   StageResults& r = s.results;
   r.decode = std::make_unique<DecodeStage>(&s.ctx, r.session, s.config.decode, s.decode_range);
   r.decode->Run();
-  s.manifest["session"] = SessionToJson(r.session, r.decode->intrinsics());
+  s.manifest["session"] = SessionToJson(r.session, r.decode->intrinsics(), s.config.decode);
   s.manifest["frames_used"] = r.decode->good_frames().size();
   s.manifest["skipped_frames"] = nlohmann::json::array();
   for (const auto& f : r.decode->skipped())

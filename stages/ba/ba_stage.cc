@@ -150,7 +150,7 @@ BaResult BaStage::Run() {
         o.pixel_sigma = config_.ba.pixel_sigma * std::pow(config_.scale_factor, kp.octave);
         if (features[k].has_depth[f]) {
           o.depth = features[k].points[f].z();
-          o.depth_sigma = KinectDepthSigma(o.depth);
+          o.depth_sigma = config_.ba.depth_noise.Sigma(o.depth);
         }
         problem.observations.push_back(o);
       }

@@ -13,6 +13,8 @@
 #include <string>
 #include <vector>
 
+#include "pipeline/core/depth_noise.h"
+
 #include "pipeline/config/options.h"
 #include "pipeline/stage/context.h"
 #include "stages/features/features_stage.h"
@@ -25,6 +27,7 @@ namespace recon {
 
 // Options of the ba stage (YAML section "ba").
 struct BaOptions {
+  DepthNoise depth_noise;  // the session's depth noise model (set by the pipeline from the session; not an option)
   std::string mode = "global";  // off | local | global | both (local windows, then global)
   int window = 10;              // keyframes per local window (windows overlap by half)
   int covisible = 3;            // each keyframe is matched with this many following keyframes

@@ -19,6 +19,14 @@ void DecodeOptions::Describe(OptionVisitor& v) {
   v.Field("fps", &fps, Range(0.1, 1000).Doc("Hz, frame rate for layouts without timestamps (Open3D/Redwood)"));
   v.Field("colour_scale", &colour_scale,
           Range(0.05, 1).Doc("scale of the decoded colour and depth, e.g. 0.5 for 1920x1080 colour (1 = as recorded)"));
+  v.Field("mode", &mode,
+          OneOf({"auto", "rgbd", "stereo"})
+              .Doc("session kind: auto (from the layout) | rgbd (colour + depth) | stereo (a pair: depth by "
+                   "section stereo)"));
+  v.Field("groundtruth_frame", &groundtruth_frame,
+          OneOf({"auto", "body", "camera"})
+              .Doc("EuRoC ground truth: poses of the body (IMU) frame, turned into the left camera's with cam0's "
+                   "T_BS (auto = body, as EuRoC's own) | of the left camera already"));
 }
 
 void DecodeOptions::Check() const { CheckSpecs(*this); }

@@ -19,10 +19,26 @@ std::string CameraText(const Intrinsics& k) {
 void SaveFrame(const DecodedFrame& f, double depth_scale, EntryWriter* w) {
   w->AddFile("depth.rcdz", EncodeDepthBlob(f.depth, depth_scale));
   w->AddFile("colour.rcim", EncodeImageBlob(f.colour));
+  if (!f.confidence.empty()) w->AddFile("confidence.rcim", EncodeImageBlob(f.confidence));
   w->SetMeta({{"t", f.t},
               {"width", f.depth.cols},
               {"height", f.depth.rows},
               {"valid_depth_pixels", cv::countNonZero(f.depth)}});
+}
+
+// What a stereo frame's depth depends on besides its two images: the rig and the matcher's options.
+std::string StereoKeyText(const StereoRig& rig, const StereoOptions& o) {
+  std::string s = "stereo " + rig.KeyText() + "|" + o.method;
+  s += fmt::format("|min_depth {:.17g}", o.min_depth);
+  // Not used by decode, but by every stage that weighs by the depth noise model: keyed here, their
+  // keys follow it through decode's.
+  s += fmt::format("|disparity_sigma {:.17g}", o.disparity_sigma);
+  if (o.method == "sgbm")
+    s += fmt::format("|block {}|uniqueness {}|lr {}|speckle {} {}", o.block_size, o.uniqueness, o.lr_max_diff,
+                     o.speckle_window, o.speckle_range);
+  if (o.method == "sparse" || o.refine_corners)
+    s += fmt::format("|features {}|radius {}", o.sparse_features, o.sparse_radius);
+  return s;
 }
 
 cv::Mat LoadDepth(const CacheEntry& e) {
@@ -44,6 +60,11 @@ DecodedFrame LoadFrame(const CacheEntry& e) {
   f.depth = LoadDepth(e);
   f.colour = LoadColour(e);
   if (f.colour.size() != f.depth.size()) throw std::runtime_error("colour and depth sizes differ");
+  if (e.Has("confidence.rcim")) {
+    f.confidence = DecodeImageBlob(e.File("confidence.rcim"));
+    if (f.confidence.type() != CV_8UC1 || f.confidence.size() != f.depth.size())
+      throw std::runtime_error("confidence.rcim does not decode");
+  }
   return f;
 }
 
@@ -74,6 +95,7 @@ DecodeStage::DecodeStage(RunContext* ctx, const SessionInfo& session, const Deco
     if (!undistorts) camera += "|colour " + CameraText(session.intrinsics);  // projection into colour needs it all
   }
   if (options.colour_scale != 1) camera += fmt::format("|colour_scale {:.17g}", options.colour_scale);
+  if (session.stereo) camera = StereoKeyText(*session.stereo, options.stereo);
   ctx->ParallelFor(n, [&](size_t item) {
     const size_t i = first_ + item;
     const FrameTimer timer(ctx, kName, i);
@@ -84,7 +106,9 @@ DecodeStage::DecodeStage(RunContext* ctx, const SessionInfo& session, const Deco
     b.Value("camera", camera)
         .Value("depth_scale", fmt::format("{:.17g}", session.depth_scale))
         .Value("undistort", undistorts ? "true" : "false");
-    for (const auto& [name, rel] : {std::pair<const char*, const std::string&>{"rgb", f.rgb}, {"depth", f.depth}}) {
+    const bool stereo = session.stereo.has_value();
+    for (const auto& [name, rel] : {std::pair<const char*, const std::string&>{"rgb", f.rgb},
+                                    {stereo ? "right" : "depth", stereo ? f.right : f.depth}}) {
       try {
         b.Input(name, HashFile(session.dir / rel));
       } catch (const InputError&) {

@@ -8,6 +8,7 @@
 #include <cerrno>
 #include <cmath>
 #include <cstring>
+#include <tuple>
 
 #include "pipeline/core/error.h"
 #include "pipeline/core/fs.h"
@@ -130,7 +131,8 @@ cv::Mat RegisterDepth(const cv::Mat& depth, const cv::Mat& rays, const Intrinsic
   return out;
 }
 
-FrameDecoder::FrameDecoder(const SessionInfo& session, const DecodeOptions& options) : session_(&session) {
+FrameDecoder::FrameDecoder(const SessionInfo& session, const DecodeOptions& options)
+    : session_(&session), stereo_(options.stereo) {
   const Intrinsics& k = session.intrinsics;
   undistort_ = options.undistort && k.HasDistortion();
   out_intrinsics_ = undistort_ ? k.Undistorted() : k;
@@ -155,9 +157,9 @@ FrameDecoder::FrameDecoder(const SessionInfo& session, const DecodeOptions& opti
   }
 }
 
-cv::Mat FrameDecoder::ReadColour(const FrameRecord& f) const {
-  const std::string label = FrameFileLabel(f, false);
-  const std::string bytes = ReadFrameFile(session_->dir / f.rgb, label);
+cv::Mat FrameDecoder::ReadColour(const FrameRecord& f, bool right) const {
+  const std::string label = right ? fmt::format("{} ({})", f.right, f.right_line) : FrameFileLabel(f, false);
+  const std::string bytes = ReadFrameFile(session_->dir / (right ? f.right : f.rgb), label);
   const Kind kind = Sniff(bytes);
   if (kind != Kind::kPng && kind != Kind::kJpeg) throw InputError(label + ": not a PNG or JPEG image");
   if (!LooksComplete(bytes, kind)) throw InputError(label + ": image is truncated (no end marker)");
@@ -195,10 +197,29 @@ cv::Mat FrameDecoder::ReadDepth(const FrameRecord& f) const {
   return depth;
 }
 
-DecodedFrame FrameDecoder::Decode(const FrameRecord& f) const {
+DecodedFrame FrameDecoder::DecodeStereo(const FrameRecord& f) const {
+  const StereoRig& rig = *session_->stereo;
+  const cv::Mat left = ReadColour(f, false), right = ReadColour(f, true);
+  for (const auto& [img, k, label] : {std::tuple<const cv::Mat&, const Intrinsics&, std::string>{
+                                          left, rig.left, FrameFileLabel(f, false)},
+                                      {right, rig.right, fmt::format("{} ({})", f.right, f.right_line)}})
+    if (img.cols != k.width || img.rows != k.height)
+      throw InputError(fmt::format("{}: image is {}x{} but the camera ({}) is {}x{}", label, img.cols, img.rows,
+                                   session_->stereo_calibration, k.width, k.height));
+  StereoFrame s = ComputeStereoDepth(rig, stereo_, left, right);
   DecodedFrame out;
   out.t = f.t;
-  cv::Mat colour = ReadColour(f);
+  out.colour = std::move(s.colour);
+  out.depth = std::move(s.depth);
+  out.confidence = std::move(s.confidence);
+  return out;
+}
+
+DecodedFrame FrameDecoder::Decode(const FrameRecord& f) const {
+  if (session_->stereo) return DecodeStereo(f);
+  DecodedFrame out;
+  out.t = f.t;
+  cv::Mat colour = ReadColour(f, false);
   cv::Mat depth = ReadDepth(f);
   const Intrinsics& k = session_->intrinsics;
   if (colour.cols != k.width || colour.rows != k.height)

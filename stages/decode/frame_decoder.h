@@ -16,6 +16,7 @@ struct DecodedFrame {
   double t = 0;    // s
   cv::Mat colour;  // CV_8UC3, BGR, undistorted
   cv::Mat depth;   // CV_32FC1, metres, undistorted, 0 = invalid
+  cv::Mat confidence;  // stereo sessions: CV_8UC1, the depth's confidence (stereo.h); empty otherwise
 };
 
 class FrameDecoder {
@@ -32,10 +33,12 @@ class FrameDecoder {
   const Intrinsics& output_intrinsics() const { return out_intrinsics_; }
 
  private:
-  cv::Mat ReadColour(const FrameRecord& f) const;
+  cv::Mat ReadColour(const FrameRecord& f, bool right) const;
+  DecodedFrame DecodeStereo(const FrameRecord& f) const;
   cv::Mat ReadDepth(const FrameRecord& f) const;
 
   const SessionInfo* session_;
+  StereoOptions stereo_;
   Intrinsics out_intrinsics_;
   bool undistort_ = false;
   double scale_ = 1;

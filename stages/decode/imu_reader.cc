@@ -8,7 +8,7 @@
 
 namespace recon {
 
-ImuData ReadImuFile(const std::filesystem::path& path, double time_offset) {
+ImuData ReadImuFile(const std::filesystem::path& path, double time_offset, double time_scale) {
   const std::string text = ReadInputFile(path);
   const std::string name = path.string();
   ImuData out;
@@ -36,7 +36,7 @@ ImuData ReadImuFile(const std::filesystem::path& path, double time_offset) {
     double v[7] = {0, 0, 0, 0, 0, 0, 0};
     for (size_t k = 0; k < columns; ++k) v[k] = ParseDoubleField(f[k], name, line);
     ImuSample s;
-    s.t = v[0] + time_offset;
+    s.t = v[0] * time_scale + time_offset;
     if (columns == 7) {
       s.gyro = Eigen::Vector3d(v[1], v[2], v[3]);
       s.accel = Eigen::Vector3d(v[4], v[5], v[6]);
@@ -46,7 +46,7 @@ ImuData ReadImuFile(const std::filesystem::path& path, double time_offset) {
     if (!out.samples.empty() && s.t <= out.samples.back().t)
       throw InputError(fmt::format("{}:{}: timestamp {:.6f} is not after line {}'s; IMU samples must be sorted and "
                                    "unique",
-                                   name, line, v[0], last_line));
+                                   name, line, v[0] * time_scale, last_line));
     out.samples.push_back(s);
     last_line = line;
   });

@@ -18,7 +18,7 @@ struct ImuData {
 
 // Reads an IMU file; the column count decides the kind (7: gyro + accel, 4: accel only). A first line
 // of column names is allowed. Throws InputError naming file:line for malformed, unsorted or
-// duplicated samples.
-ImuData ReadImuFile(const std::filesystem::path& path, double time_offset);
+// duplicated samples. Timestamps are multiplied by `time_scale` into seconds (1e-9 for EuRoC's ns).
+ImuData ReadImuFile(const std::filesystem::path& path, double time_offset, double time_scale = 1);
 
 }  // namespace recon

@@ -12,7 +12,9 @@
 
 #include "pipeline/config/options.h"
 #include "pipeline/core/camera.h"
+#include "pipeline/core/depth_noise.h"
 #include "pipeline/core/hash.h"
+#include "stages/decode/stereo.h"
 
 namespace recon {
 
@@ -27,12 +29,16 @@ struct DecodeOptions {
   int stride = 1;                      // use every n-th associated frame
   double fps = 30;                     // Hz, frame rate for layouts without timestamps (Open3D/Redwood)
   double colour_scale = 1;             // scale of the decoded colour (and depth) images, e.g. 0.5 for 1920x1080
+  std::string mode = "auto";           // auto (from the layout) | rgbd | stereo
+  std::string groundtruth_frame = "auto";  // EuRoC ground truth gives: auto (= body) | body | camera poses
+  StereoOptions stereo;                // section "stereo": depth from stereo pairs
 
   void Describe(OptionVisitor& v);
   void Check() const;
 };
 
-// One associated colour + depth pair.
+// One associated colour + depth pair (or, in a stereo session, left + right pair: rgb is the left
+// image, right the right one and depth is empty).
 struct FrameRecord {
   double t = 0;            // colour timestamp, s (the frame's time)
   std::string rgb;         // path relative to the session folder
@@ -40,6 +46,8 @@ struct FrameRecord {
   std::string depth;       // path relative to the session folder
   std::string rgb_line;    // "rgb.txt:12", for messages
   std::string depth_line;  // "depth.txt:12"
+  std::string right;       // stereo: the right image, relative to the session folder
+  std::string right_line;  // "cam1/data.csv:12"
 };
 
 // One IMU sample in the IMU frame, on the camera clock (time_offset already applied).
@@ -52,7 +60,8 @@ struct ImuSample {
 struct SessionInfo {
   std::filesystem::path dir;
   std::string name;                  // folder name
-  std::string format;                // "tum" (TUM RGB-D, ICL-NUIM) or "redwood" (Open3D layout)
+  std::string format;                // "tum" (TUM RGB-D, ICL-NUIM), "redwood" (Open3D layout), "7scenes",
+                                     // "stereo" (left/ right/ times.txt calib.yaml) or "euroc" (EuRoC / ASL mav0/)
   Intrinsics intrinsics;             // of the raw colour images
   std::string intrinsics_source;     // where they came from, for the log
   // A depth camera of its own (session.yaml depth_camera: + depth_to_colour:, or a two-camera
@@ -71,7 +80,15 @@ struct SessionInfo {
   std::vector<StampedPose> groundtruth;  // groundtruth.txt, parsed once here (empty when none)
   std::string groundtruth_file;      // relative path, empty when none
   Digest imu_digest;                 // content of the IMU data as used (samples, extrinsic, offset)
+  // A stereo session: the rig. `intrinsics` is then its rectified left camera (what decode outputs),
+  // and cam_from_imu and the ground truth are of that camera too.
+  std::optional<StereoRig> stereo;
+  std::string stereo_calibration;    // where the rig came from, for the log
 };
+
+// The depth noise model of the session's depth: the stereo model of its rig (with
+// stereo.disparity_sigma) for a stereo session, else the Kinect one.
+DepthNoise SessionDepthNoise(const SessionInfo& session, const DecodeOptions& options);
 
 // Reads and checks a session folder: format, lists, association, intrinsics, IMU, ground truth.
 // Throws InputError naming the file (and line) for anything malformed.

@@ -18,6 +18,7 @@
 #include "stages/decode/sensor_presets.h"
 #include "stages/decode/session.h"
 #include "stages/decode/session_yaml.h"
+#include "stages/decode/stereo_session.h"
 
 namespace recon {
 namespace {
@@ -167,14 +168,25 @@ Layout DetectLayout(const fs::path& dir, const SessionYaml& yaml) {
       format = "redwood";
     else if (HasSevenScenesFrames(dir))
       format = "7scenes";
+    else if (IsEurocFolder(dir))
+      format = "euroc";
+    else if (IsPlainStereoFolder(dir))
+      format = "stereo";
     else
       throw InputError(dir.string() +
                        ": not a session folder: expected rgb.txt and depth.txt (TUM RGB-D / ICL-NUIM layout), "
-                       "color/ and depth/ folders (Open3D / Redwood layout) or frame-NNNNNN.color.png and "
-                       "frame-NNNNNN.depth.png files (7-Scenes / 3DMatch layout)");
+                       "color/ and depth/ folders (Open3D / Redwood layout), frame-NNNNNN.color.png and "
+                       "frame-NNNNNN.depth.png files (7-Scenes / 3DMatch layout), left/ and right/ folders (stereo) "
+                       "or mav0/ (EuRoC / ASL stereo)");
   }
   Layout layout{format, ""};
-  if (format == "7scenes") {
+  if (format == "euroc") {
+    if (!IsEurocFolder(dir)) throw InputError((dir / "mav0").string() + ": folder missing (EuRoC / ASL layout)");
+  } else if (format == "stereo") {
+    if (!IsPlainStereoFolder(dir))
+      throw InputError((dir / (is_dir("left") ? "right" : "left")).string() + ": folder missing (a stereo session has "
+                                                                             "left/ and right/)");
+  } else if (format == "7scenes") {
     if (!HasSevenScenesFrames(dir))
       throw InputError(dir.string() + ": no frame-NNNNNN.color.png (or .jpg) files (7-Scenes / 3DMatch layout)");
   } else if (format == "redwood") {
@@ -283,9 +295,20 @@ SessionInfo ReadSession(const fs::path& dir_in, const DecodeOptions& opts) {
   const Layout layout = DetectLayout(dir, yaml);
   s.format = layout.format;
 
+  const bool stereo = s.format == "stereo" || s.format == "euroc";
+  if (opts.mode == "rgbd" && stereo)
+    throw InputError(fmt::format("{}: decode.mode is rgbd but the folder is a stereo session ({} layout)", dir.string(),
+                                 s.format));
+  if (opts.mode == "stereo" && !stereo)
+    throw InputError(fmt::format("{}: decode.mode is stereo but the folder is a {} colour + depth session (a stereo "
+                                 "session has left/ and right/, or mav0/cam0 and mav0/cam1)",
+                                 dir.string(), s.format));
+
   std::optional<Intrinsics> from_json;
   std::vector<FrameRecord> all;
-  if (layout.format == "tum") {
+  if (stereo) {
+    ReadStereoSession(dir, opts, &s, &all);
+  } else if (layout.format == "tum") {
     const auto rgb = ReadList(dir / "rgb.txt", (dir / "rgb.txt").string());
     const auto depth = ReadList(dir / "depth.txt", (dir / "depth.txt").string());
     s.rgb_listed = rgb.size();
@@ -295,7 +318,7 @@ SessionInfo ReadSession(const fs::path& dir_in, const DecodeOptions& opts) {
     for (const auto& e : depth) tb.push_back(e.t);
     for (const auto& [i, j] : AssociateByTime(ta, tb, opts.max_dt))
       all.push_back({rgb[i].t, rgb[i].path, depth[j].t, depth[j].path, fmt::format("rgb.txt:{}", rgb[i].line),
-                     fmt::format("depth.txt:{}", depth[j].line)});
+                     fmt::format("depth.txt:{}", depth[j].line), "", ""});
   } else if (layout.format == "7scenes") {
     std::vector<std::pair<std::string, std::string>> frames;  // stem, colour file
     for (const auto& e : fs::directory_iterator(dir)) {
@@ -313,7 +336,7 @@ SessionInfo ReadSession(const fs::path& dir_in, const DecodeOptions& opts) {
         throw InputError(fmt::format("{}: file missing (the depth of {})", (dir / depth).string(), colour));
       // frame-000123 is at 123 / fps s.
       const double t = std::stod(stem.substr(6)) / opts.fps;
-      all.push_back({t, colour, t, depth, colour, depth});
+      all.push_back({t, colour, t, depth, colour, depth, "", ""});
       const fs::path pose = dir / (stem + ".pose.txt");
       if (fs::is_regular_file(pose)) poses.push_back({t, ReadSevenScenesPose(pose)});
       else all_poses = false;
@@ -335,7 +358,7 @@ SessionInfo ReadSession(const fs::path& dir_in, const DecodeOptions& opts) {
                                    dir.string(), colour.size(), depth.size()));
     for (size_t i = 0; i < colour.size(); ++i) {
       const double t = static_cast<double>(i) / opts.fps;
-      all.push_back({t, colour[i], t, depth[i], colour[i], depth[i]});
+      all.push_back({t, colour[i], t, depth[i], colour[i], depth[i], "", ""});
     }
     for (const char* name : {"camera_intrinsic.json", "intrinsic.json", "intrinsics.json"})
       if (fs::is_regular_file(dir / name)) {
@@ -348,15 +371,19 @@ SessionInfo ReadSession(const fs::path& dir_in, const DecodeOptions& opts) {
     s.frames.push_back(all[i]);
   }
   if (s.frames.empty())
-    throw InputError(fmt::format("{}: no colour/depth pairs within {} s of each other ({} colour, {} depth listed)",
-                                 dir.string(), opts.max_dt, s.rgb_listed, s.depth_listed));
+    throw InputError(stereo ? fmt::format("{}: no left/right pairs within {} s of each other ({} left, {} right listed)",
+                                          dir.string(), opts.max_dt, s.rgb_listed, s.depth_listed)
+                            : fmt::format("{}: no colour/depth pairs within {} s of each other ({} colour, {} depth "
+                                          "listed)",
+                                          dir.string(), opts.max_dt, s.rgb_listed, s.depth_listed));
 
-  ResolveIntrinsics(dir, opts, yaml, from_json, &s);
-  ReadImu(dir, yaml, &s);
+  if (!stereo) ResolveIntrinsics(dir, opts, yaml, from_json, &s);
+  if (s.imu_file.empty()) ReadImu(dir, yaml, &s);
   if (s.groundtruth_file.empty() && fs::is_regular_file(dir / "groundtruth.txt")) {
     s.groundtruth_file = "groundtruth.txt";
     s.groundtruth = ParseTumTrajectory(ReadInputFile(dir / "groundtruth.txt"), (dir / "groundtruth.txt").string());
   }
+  MoveIntoRectifiedCamera(&s);
   return s;
 }
 

@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 #include <yaml-cpp/yaml.h>
 
+#include <array>
 #include <cmath>
 #include <set>
 
@@ -108,7 +109,102 @@ Eigen::Isometry3d Extrinsic(const std::string& source, const YAML::Node& n, cons
   return T;
 }
 
+YAML::Node LoadYaml(const std::string& text, const std::string& source) {
+  try {
+    return YAML::Load(text);
+  } catch (const YAML::Exception& e) {
+    throw InputError(fmt::format("{}:{}: YAML syntax error: {}", source, e.mark.line + 1, e.msg));
+  }
+}
+
+// A rigid transform from a 4x4 row-major list whose last row is 0 0 0 1.
+Eigen::Isometry3d Matrix4(const std::string& source, const YAML::Node& n, const std::string& key) {
+  const auto m = Numbers(source, n, key, 16);
+  Eigen::Matrix4d T;
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c) T(r, c) = m[static_cast<size_t>(r * 4 + c)];
+  const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
+  const double off = (R * R.transpose() - Eigen::Matrix3d::Identity()).norm();
+  if (off > 1e-3 || R.determinant() < 0)
+    Fail(source, n, key, fmt::format("the rotation part is not a rotation (|R R^T - I| = {:.3g})", off));
+  if (std::abs(T(3, 0)) + std::abs(T(3, 1)) + std::abs(T(3, 2)) + std::abs(T(3, 3) - 1) > 1e-9)
+    Fail(source, n, key, "the last row must be 0 0 0 1");
+  Eigen::Isometry3d out = Eigen::Isometry3d::Identity();
+  out.linear() = Eigen::Quaterniond(R).normalized().toRotationMatrix();
+  out.translation() = T.topRightCorner<3, 1>();
+  return out;
+}
+
 }  // namespace
+
+StereoCalib ParseStereoCalib(const std::string& text, const std::string& source) {
+  const YAML::Node root = LoadYaml(text, source);
+  if (!root || !root.IsMap()) throw InputError(source + ": expected a map (left:, right:, right_from_left: or baseline:)");
+  RejectUnknown(source, root, "", {"left", "right", "right_from_left", "baseline", "name", "notes"});
+  if (!root["left"]) Fail(source, root, "left", "missing: the left camera {width, height, fx, fy, cx, cy, dist}");
+  StereoCalib out;
+  out.left = Camera(source, root["left"], "left");
+  if (root["baseline"] && root["right_from_left"])
+    Fail(source, root["baseline"], "baseline", "give either baseline: (a rectified pair) or right_from_left:, not both");
+  if (root["baseline"]) {
+    const double b = Number(source, root["baseline"], "baseline");
+    if (!(b > 0)) Fail(source, root["baseline"], "baseline", fmt::format("must be positive (metres), not {}", b));
+    out.right = root["right"] ? Camera(source, root["right"], "right") : out.left;
+    out.right_from_left.translation() = Eigen::Vector3d(-b, 0, 0);
+  } else if (root["right_from_left"]) {
+    if (!root["right"]) Fail(source, root, "right", "missing: right_from_left needs the right camera's intrinsics");
+    out.right = Camera(source, root["right"], "right");
+    out.right_from_left = Extrinsic(source, root["right_from_left"], "right_from_left");
+  } else {
+    Fail(source, root, "right_from_left",
+         "missing: give the right camera's pose (right_from_left: {rotation, translation}) or, for a rectified pair, "
+         "baseline: in metres");
+  }
+  return out;
+}
+
+EurocSensor ParseEurocSensor(const std::string& text_in, const std::string& source, bool camera) {
+  // OpenCV writes "%YAML:1.0", which is not a YAML directive: blank it (keeping the line numbers).
+  std::string text = text_in;
+  if (text.rfind("%YAML:", 0) == 0) text.replace(0, text.find('\n') == std::string::npos ? text.size() : text.find('\n'), "");
+  const YAML::Node root = LoadYaml(text, source);
+  if (!root || !root.IsMap()) throw InputError(source + ": expected a map (T_BS:, resolution:, intrinsics:, ...)");
+  EurocSensor out;
+  if (const YAML::Node t = root["T_BS"]) {
+    if (!t.IsMap() || !t["data"]) Fail(source, t, "T_BS", "expected {cols: 4, rows: 4, data: [16 numbers]}");
+    out.body_from_sensor = Matrix4(source, t["data"], "T_BS.data");
+  } else {
+    Fail(source, root, "T_BS", "missing: the sensor's pose in the body frame");
+  }
+  if (!camera) return out;
+  if (root["camera_model"] && Text(source, root["camera_model"], "camera_model") != "pinhole")
+    Fail(source, root["camera_model"], "camera_model",
+         fmt::format("'{}' is not supported (only pinhole)", root["camera_model"].Scalar()));
+  if (root["distortion_model"]) {
+    const std::string m = Text(source, root["distortion_model"], "distortion_model");
+    if (m != "radial-tangential" && m != "radtan" && m != "plumb_bob")
+      Fail(source, root["distortion_model"], "distortion_model",
+           fmt::format("'{}' is not supported (only radial-tangential)", m));
+  }
+  for (const char* req : {"resolution", "intrinsics"})
+    if (!root[req]) Fail(source, root, req, "missing");
+  const auto res = Numbers(source, root["resolution"], "resolution", 2);
+  const auto k = Numbers(source, root["intrinsics"], "intrinsics", 4);
+  for (int i = 0; i < 2; ++i)
+    if (!(res[static_cast<size_t>(i)] >= 1 && res[static_cast<size_t>(i)] < 1 << 15) ||
+        res[static_cast<size_t>(i)] != std::floor(res[static_cast<size_t>(i)]))
+      Fail(source, root["resolution"], "resolution", "expected [width, height] in whole pixels, 1 to 32767");
+  if (!(k[0] > 0 && k[1] > 0)) Fail(source, root["intrinsics"], "intrinsics", "the focal lengths must be positive");
+  std::array<double, 5> dist{0, 0, 0, 0, 0};
+  if (const YAML::Node d = root["distortion_coefficients"]) {
+    if (!d.IsSequence() || (d.size() != 4 && d.size() != 5))
+      Fail(source, d, "distortion_coefficients", "expected [k1, k2, p1, p2] (or with k3)");
+    const auto v = Numbers(source, d, "distortion_coefficients", d.size());
+    for (size_t i = 0; i < v.size(); ++i) dist[i] = v[i];
+  }
+  out.camera = Intrinsics::Of(static_cast<int>(res[0]), static_cast<int>(res[1]), k[0], k[1], k[2], k[3], dist);
+  return out;
+}
 
 SessionYaml ParseSessionYaml(const std::string& text, const std::string& source) {
   YAML::Node root;
@@ -124,8 +220,9 @@ SessionYaml ParseSessionYaml(const std::string& text, const std::string& source)
                 {"format", "camera", "depth_camera", "depth_to_colour", "depth_scale", "imu", "synth", "name", "notes"});
   if (root["format"]) {
     out.format = Text(source, root["format"], "format");
-    if (out.format != "tum" && out.format != "redwood" && out.format != "7scenes")
-      Fail(source, root["format"], "format", "expected tum, redwood or 7scenes");
+    if (out.format != "tum" && out.format != "redwood" && out.format != "7scenes" && out.format != "stereo" &&
+        out.format != "euroc")
+      Fail(source, root["format"], "format", "expected tum, redwood, 7scenes, stereo or euroc");
   }
   if (const YAML::Node cam = root["camera"]) out.camera = Camera(source, cam, "camera");
   if (const YAML::Node cam = root["depth_camera"]) out.depth_camera = Camera(source, cam, "depth_camera");

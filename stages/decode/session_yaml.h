@@ -27,6 +27,27 @@ struct SessionYaml {
   double gyro_noise = 0, accel_noise = 0;  // densities, informational
 };
 
+// A stereo session's calib.yaml: the two cameras and the right camera's pose, or one camera and a
+// baseline for a pair rectified already.
+//   left:  {width, height, fx, fy, cx, cy, dist: [k1, k2, p1, p2, k3]}
+//   right: {...}                                   (optional with baseline:, then the left camera's)
+//   right_from_left: {rotation: [9, row-major], translation: [x, y, z]}   p_right = T p_left, m
+//   baseline: 0.12                                 (m; instead of right_from_left: a rectified pair)
+struct StereoCalib {
+  Intrinsics left, right;
+  Eigen::Isometry3d right_from_left = Eigen::Isometry3d::Identity();
+};
+StereoCalib ParseStereoCalib(const std::string& text, const std::string& source);
+
+// An EuRoC / ASL sensor.yaml: T_BS (the sensor's pose in the body frame, p_body = T_BS p_sensor) and,
+// for a camera (camera = true), resolution, intrinsics [fu, fv, cu, cv] and radial-tangential
+// distortion_coefficients [k1, k2, p1, p2]. OpenCV's "%YAML:1.0" first line is accepted.
+struct EurocSensor {
+  Intrinsics camera;
+  Eigen::Isometry3d body_from_sensor = Eigen::Isometry3d::Identity();
+};
+EurocSensor ParseEurocSensor(const std::string& text, const std::string& source, bool camera);
+
 // Parses session.yaml; unknown keys and malformed values are InputErrors naming file:line and key.
 SessionYaml ParseSessionYaml(const std::string& text, const std::string& source);
 

@@ -31,11 +31,11 @@ double ExpectedAlignedRmse(double voxel, double sigma_i, double sigma_j) {
   return std::sqrt(voxel * voxel / 6.0 + sigma_i * sigma_i + sigma_j * sigma_j);
 }
 
-double DepthSigmaRms(const std::vector<Eigen::Vector3f>& points_in_camera) {
+double DepthSigmaRms(const std::vector<Eigen::Vector3f>& points_in_camera, const DepthNoise& noise) {
   if (points_in_camera.empty()) return 0;
   double sum = 0;
   for (const Eigen::Vector3f& p : points_in_camera) {
-    const double s = KinectDepthSigma(p.z());
+    const double s = noise.Sigma(p.z());
     sum += s * s;
   }
   return std::sqrt(sum / static_cast<double>(points_in_camera.size()));

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "pipeline/config/options.h"
+#include "pipeline/core/depth_noise.h"
 #include "pipeline/core/edge.h"
 
 namespace recon {
@@ -61,7 +62,7 @@ double ExpectedAlignedRmse(double voxel, double sigma_i, double sigma_j);
 
 // The RMS over a cloud's points of the Kinect depth noise at their depths (Nguyen, Izadi & Lovell
 // 2012, KinectDepthSigma), m; 0 for an empty cloud.
-double DepthSigmaRms(const std::vector<Eigen::Vector3f>& points_in_camera);
+double DepthSigmaRms(const std::vector<Eigen::Vector3f>& points_in_camera, const DepthNoise& noise);
 
 // The first test of a verified candidate, on its cached verification edge: agreeing 2D and 3D
 // estimates are accepted; disagreeing ones are rejected; a single estimate must pass the strict test

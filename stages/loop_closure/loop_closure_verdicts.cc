@@ -44,7 +44,7 @@ double LoopClosureStage::ExpectedRmse(const Candidate& c) const {
   double voxel = std::max(ci.voxel_size, cj.voxel_size);
   if (!icp_.voxel_levels.empty())
     voxel = std::max(voxel, *std::min_element(icp_.voxel_levels.begin(), icp_.voxel_levels.end()));
-  return ExpectedAlignedRmse(voxel, DepthSigmaRms(ci.points), DepthSigmaRms(cj.points));
+  return ExpectedAlignedRmse(voxel, DepthSigmaRms(ci.points, icp_.depth_noise), DepthSigmaRms(cj.points, icp_.depth_noise));
 }
 
 LoopClosureResult LoopClosureStage::Decide(const std::vector<Candidate>& candidates,

@@ -306,7 +306,7 @@ struct NormalEquations {
 };
 
 NormalEquations Accumulate(const LevelCloud& target, const LevelCloud& source, const VoxelHash& grid,
-                           double max_distance, bool coloured, double delta_geometric, bool depth_weighting,
+                           double max_distance, bool coloured, double delta_geometric, const DepthNoise* depth_weighting,
                            const Eigen::Vector3d& centre, const Eigen::Isometry3d& T, size_t begin, size_t end) {
   NormalEquations ne;
   Matrix6d& H = ne.H;
@@ -322,11 +322,11 @@ NormalEquations Accumulate(const LevelCloud& target, const LevelCloud& source, c
     const double r_g = target.normals[i].dot(e);
     const double u = r_g / max_distance;
     double w = (1 - u * u) * (1 - u * u);
-    if (depth_weighting) {
+    if (depth_weighting != nullptr) {
       // Inverse variance of the two depths (relative to 1 m): far Kinect depth is noisier and, worse,
       // carries a fixed-pattern distortion of the sensor that pulls ICP towards a biased pose.
-      const double sp = KinectDepthSigma(target.points[i].z()), sq = KinectDepthSigma(q.z());
-      const double s1 = KinectDepthSigma(1.0);
+      const double sp = depth_weighting->Sigma(target.points[i].z()), sq = depth_weighting->Sigma(q.z());
+      const double s1 = depth_weighting->Sigma(1.0);
       w *= 2 * s1 * s1 / (sp * sp + sq * sq);
     }
     const Vector6d J_g = Row(R, q - centre, target.normals[i]);
@@ -346,7 +346,7 @@ NormalEquations Accumulate(const LevelCloud& target, const LevelCloud& source, c
 }
 
 bool GaussNewtonStep(const LevelCloud& target, const LevelCloud& source, const VoxelHash& grid, double max_distance,
-                     bool coloured, double delta_geometric, bool depth_weighting, const Eigen::Vector3d& centre,
+                     bool coloured, double delta_geometric, const DepthNoise* depth_weighting, const Eigen::Vector3d& centre,
                      double radius, const Eigen::Isometry3d& T, Vector6d* step) {
   // Fixed chunks of source points accumulated in parallel and summed in chunk order: the sums, and
   // so the step, are the same for any thread count.
@@ -384,7 +384,7 @@ bool GaussNewtonStep(const LevelCloud& target, const LevelCloud& source, const V
 // calibrated noise; leaving it out is conservative), with sigma = max(voxel / 2, depth noise of both
 // points): below half a voxel the downsampling, not the sensor, limits where a point is.
 void Finish(const LevelCloud& target, const LevelCloud& source, const VoxelHash& grid, double max_distance,
-            double voxel, int effective_points, const Eigen::Isometry3d& T, IcpResult* result) {
+            double voxel, int effective_points, const DepthNoise& noise, const Eigen::Isometry3d& T, IcpResult* result) {
   double sum_d2 = 0;
   size_t n = 0;
   Information6 info = Information6::Zero();
@@ -392,7 +392,7 @@ void Finish(const LevelCloud& target, const LevelCloud& source, const VoxelHash&
     double d2 = 0;
     const int i = grid.Nearest(T * q, max_distance, &d2);
     if (i < 0) continue;
-    const double sp = KinectDepthSigma(target.points[i].z()), sq = KinectDepthSigma(q.z());
+    const double sp = noise.Sigma(target.points[i].z()), sq = noise.Sigma(q.z());
     const double var = std::max(0.25 * voxel * voxel, sp * sp + sq * sq);
     const Vector6d J = Row(T.linear(), q, target.normals[i]);
     info.noalias() += J * J.transpose() / var;
@@ -460,13 +460,13 @@ IcpResult AlignIcp(const CloudFeatures& target, const CloudFeatures& source, con
     for (int it = 0; it < options.max_iterations; ++it) {
       Vector6d step;
       if (!GaussNewtonStep(tgt, src, grid, max_distance, coloured && finest, options.lambda_geometric,
-                           options.depth_weighting, centre, radius, T, &step))
+                           options.depth_weighting ? &options.depth_noise : nullptr, centre, radius, T, &step))
         break;
       T = Retract(T, step);
       ++result.iterations;
       if (step.head<3>().norm() < options.convergence && step.tail<3>().norm() < options.convergence) break;
     }
-    if (finest) Finish(tgt, src, grid, max_distance, v, options.effective_points, T, &result);
+    if (finest) Finish(tgt, src, grid, max_distance, v, options.effective_points, options.depth_noise, T, &result);
   }
   result.T_target_source = T;
   if (result.fitness < options.min_fitness) {

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "pipeline/config/options.h"
+#include "pipeline/core/depth_noise.h"
 #include "pipeline/core/edge.h"
 #include "stages/features/cloud_features.h"
 
@@ -18,6 +19,7 @@ namespace recon {
 
 // Options of ICP (YAML section "icp").
 struct IcpOptions {
+  DepthNoise depth_noise;  // the session's depth noise model (set by the pipeline from the session; not an option)
   std::string method = "point_to_plane";         // point_to_plane | coloured
   std::vector<double> voxel_levels = {0.04, 0.02};  // m, coarse to fine; a level below the cloud's voxel size uses the cloud as is
   int max_iterations = 20;                       // Gauss-Newton iterations per level

@@ -78,14 +78,14 @@ Register2DResult Register2D(const FrameFeatures& fi, const FrameFeatures& fj, co
   e.ok = true;
   e.T_i_j = fit.T_i_j;
   e.inliers = static_cast<int>(fit.inliers.size());
-  e.information = PointToPointInformation(c, fit.inliers, e.T_i_j);
+  e.information = PointToPointInformation(c, fit.inliers, e.T_i_j, ransac.depth_noise);
   if (refine.enabled) {
     const RefineResult ref = RefineByReprojection(c, fit.inliers, K, fit.T_i_j, refine);
     e.T_i_j = ref.T_i_j;
     d["reprojection_rms_px"] = {ref.initial_rms_px, ref.final_rms_px};
     // The pixels pin the rotation far better than the depths; keep the larger precision per
     // direction by adding the point-to-point information to the reprojection one.
-    if (ref.iterations > 0 || ref.final_rms_px > 0) e.information = PointToPointInformation(c, fit.inliers, e.T_i_j) + ref.information;
+    if (ref.iterations > 0 || ref.final_rms_px > 0) e.information = PointToPointInformation(c, fit.inliers, e.T_i_j, ransac.depth_noise) + ref.information;
   }
   double sum = 0;
   for (int k : fit.inliers) sum += (c[static_cast<size_t>(k)].p_i - e.T_i_j * c[static_cast<size_t>(k)].p_j).squaredNorm();

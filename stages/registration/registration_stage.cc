@@ -45,7 +45,9 @@ double Median(std::vector<double> v) {
 
 void RegistrationOptions::Describe(OptionVisitor& v) {
   v.Field("mode", &mode,
-          OneOf({"2d", "3d", "combined"}).Doc("2d (ORB + RANSAC) | 3d (global registration + ICP) | combined"));
+          OneOf({"auto", "2d", "3d", "combined"})
+              .Doc("auto (combined; 2d for stereo sessions) | 2d (ORB + RANSAC) | 3d (global registration + ICP) | "
+                   "combined"));
   v.Field("prediction", &prediction,
           OneOf({"auto", "imu", "motion", "none"}).Doc("pose prediction: auto (imu with a gyro, else motion) | imu | motion | none"));
   v.Field("window_matching", &window_matching, Any().Doc("match within the predicted window (else brute force)"));
@@ -81,6 +83,7 @@ RegistrationStage::RegistrationStage(RunContext* ctx, const RegistrationInputs& 
       match_(config.matching), ransac_(config.ransac), global_(config.global), icp_(config.icp),
       fusion_(config.fusion) {
   const SessionInfo& session = in.session;
+  options_.mode = ResolvedMode(options_, session);  // keyed as resolved: auto is combined's key for RGB-D
   const RegistrationOptions& options = options_;
   canonical_ = CanonicalOf(options) + "|" + CanonicalOf(match_) + "|" + CanonicalOf(ransac_);
   if (Uses3d(options)) canonical_ += "|" + CanonicalOf(global_) + "|" + CanonicalOf(icp_);

@@ -34,7 +34,7 @@ namespace recon {
 // Options of the registration stage (YAML section "registration"; matching and RANSAC have their
 // own sections "matching" and "ransac").
 struct RegistrationOptions {
-  std::string mode = "combined";               // 2d | 3d (global registration + ICP) | combined (both, then CombineEstimates)
+  std::string mode = "auto";                   // auto (combined; 2d for stereo) | 2d | 3d (global registration + ICP) | combined (both, then CombineEstimates)
   std::string prediction = "auto";             // auto (imu when the session has one, else motion) | imu | motion | none
   bool window_matching = true;                 // match within the predicted window when there is a prediction
   std::string second_neighbour = "on_failure";  // also register (i, i+2): on_failure | always | never
@@ -112,6 +112,12 @@ class RegistrationStage {
 
   // Whether the options need 3D features at all.
   static bool Uses3d(const RegistrationOptions& options) { return options.mode != "2d"; }
+  // registration.mode with auto resolved for the session: combined, or 2d for a stereo session, whose
+  // dense depth (semi-global matching) has spatially correlated errors that bias ICP (docs/stereo.md).
+  static std::string ResolvedMode(const RegistrationOptions& options, const SessionInfo& session) {
+    if (options.mode != "auto") return options.mode;
+    return session.stereo ? "2d" : "combined";
+  }
 
   // Registers every consecutive pair (and the second neighbours asked for), in order.
   Odometry Run();

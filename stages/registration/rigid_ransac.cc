@@ -54,10 +54,10 @@ bool PairwiseDistancesAgree(const Eigen::Vector3d a[3], const Eigen::Vector3d b[
 
 namespace {
 
-// Variance of a residual T p_j - p_i, each point with isotropic noise KinectDepthSigma(its depth): the
+// Variance of a residual T p_j - p_i, each point with isotropic noise noise.Sigma(its depth): the
 // rotation keeps p_j's noise isotropic, so the two variances add.
-double ResidualVariance(const Correspondence& c) {
-  const double si = KinectDepthSigma(c.p_i.z()), sj = KinectDepthSigma(c.p_j.z());
+double ResidualVariance(const Correspondence& c, const DepthNoise& noise) {
+  const double si = noise.Sigma(c.p_i.z()), sj = noise.Sigma(c.p_j.z());
   return si * si + sj * sj;
 }
 
@@ -162,7 +162,7 @@ RigidFit Failed(RigidFit fit, std::string reason) {
 }  // namespace
 
 Information6 PointToPointInformation(const std::vector<Correspondence>& c, const std::vector<int>& inliers,
-                                     const Eigen::Isometry3d& T_i_j) {
+                                     const Eigen::Isometry3d& T_i_j, const DepthNoise& noise) {
   Information6 info = Information6::Zero();
   const Eigen::Matrix3d R = T_i_j.linear();
   for (int k : inliers) {
@@ -170,7 +170,7 @@ Information6 PointToPointInformation(const std::vector<Correspondence>& c, const
     Eigen::Matrix<double, 3, 6> J;
     J.leftCols<3>() = R;
     J.rightCols<3>() = -R * Skew(c[k].p_j);
-    info.noalias() += J.transpose() * J / ResidualVariance(c[k]);
+    info.noalias() += J.transpose() * J / ResidualVariance(c[k], noise);
   }
   return info;
 }
@@ -183,7 +183,7 @@ RigidFit EstimateRigidRansac(const std::vector<Correspondence>& c, const Intrins
 
   // 3D threshold: inlier_distance at 1 m, scaled beyond by the residual's noise relative to that
   // of two points at 1 m, so that it stays the same number of sigmas at every depth (Nguyen 2012).
-  const double sigma1 = KinectDepthSigma(1.0);
+  const double sigma1 = options.depth_noise.Sigma(1.0);
   InlierTest test{c, K, std::vector<double>(c.size(), 0.0), options.inlier_reprojection * options.inlier_reprojection};
   std::vector<double> weight(c.size(), 0.0);
   std::vector<char> usable(c.size(), 0);
@@ -191,7 +191,7 @@ RigidFit EstimateRigidRansac(const std::vector<Correspondence>& c, const Intrins
     usable[k] = c[k].p_i.allFinite() && c[k].p_j.allFinite() && c[k].uv_i.allFinite() && c[k].p_i.z() > 0 &&
                 c[k].p_j.z() > 0;
     if (!usable[k]) continue;
-    const double variance = ResidualVariance(c[k]);
+    const double variance = ResidualVariance(c[k], options.depth_noise);
     const double scale = std::max(1.0, std::sqrt(variance / (2 * sigma1 * sigma1)));
     test.max_distance2[k] = std::pow(options.inlier_distance * scale, 2);
     weight[k] = 1.0 / variance;
@@ -264,7 +264,7 @@ RigidFit EstimateRigidRansac(const std::vector<Correspondence>& c, const Intrins
   double sum2 = 0;
   for (int k : fit.inliers) sum2 += (fit.T_i_j * c[k].p_j - c[k].p_i).squaredNorm();
   fit.rmse = std::sqrt(sum2 / count);
-  fit.information = PointToPointInformation(c, fit.inliers, fit.T_i_j);
+  fit.information = PointToPointInformation(c, fit.inliers, fit.T_i_j, options.depth_noise);
   fit.ok = true;
   return fit;
 }

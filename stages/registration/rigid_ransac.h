@@ -19,6 +19,7 @@
 namespace recon {
 
 struct RansacOptions {
+  DepthNoise depth_noise;  // the session's depth noise model (set by the pipeline from the session; not an option)
   double confidence = 0.999;        // p in N = log(1 - p) / log(1 - w^3)
   int max_iterations = 1000;        // cap on samples drawn
   double precheck_tolerance = 0.02; // m, plus precheck_relative x distance: allowed change of a pairwise distance
@@ -60,7 +61,7 @@ bool PairwiseDistancesAgree(const Eigen::Vector3d a[3], const Eigen::Vector3d b[
 // weighted by 1 / sigma_k^2 (sigma_k from the depths of both points): sum_k J_k^T J_k / sigma_k^2 with
 // J_k = [R, -R [p_j,k]x] (edge.h's right perturbation).
 Information6 PointToPointInformation(const std::vector<Correspondence>& c, const std::vector<int>& inliers,
-                                     const Eigen::Isometry3d& T_i_j);
+                                     const Eigen::Isometry3d& T_i_j, const DepthNoise& noise);
 
 // RANSAC + Umeyama. Fails (ok = false, with a reason) for fewer than 3 correspondences, when no sample
 // passes the pre-check, or with fewer than min_inliers inliers; never throws for such data. The random

@@ -157,7 +157,7 @@ TEST(LoopAcceptanceTest, TheExpectedRmseIsTheLatticeOffsetAndBothPointsNoise) {
   }
   EXPECT_NEAR(std::sqrt(sum / n), 1 / std::sqrt(6.0), 2e-3);
   const std::vector<Eigen::Vector3f> near = {{0, 0, 0.8f}}, far = {{0, 0, 1.8f}};
-  EXPECT_LT(DepthSigmaRms(near), DepthSigmaRms(far));
+  EXPECT_LT(DepthSigmaRms(near, DepthNoise{}), DepthSigmaRms(far, DepthNoise{}));
 }
 
 // ---- Consistency ----

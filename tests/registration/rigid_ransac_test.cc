@@ -254,7 +254,7 @@ TEST(RigidRansac, InformationMatchesNumericalJacobianAndIsPositiveDefinite) {
   const Scene s = maker.Make(60, 0, Noise::kDepthAndPixel, KnownMotion());
   std::vector<int> all(s.c.size());
   for (size_t k = 0; k < all.size(); ++k) all[k] = static_cast<int>(k);
-  const Information6 info = PointToPointInformation(s.c, all, s.T_i_j);
+  const Information6 info = PointToPointInformation(s.c, all, s.T_i_j, DepthNoise{});
 
   Information6 numeric = Information6::Zero();
   constexpr double h = 1e-6;
@@ -282,7 +282,7 @@ TEST(RigidRansac, InverseInformationPredictsTheEstimateCovariance) {
   const Scene truth = maker.Make(120, 0, Noise::kNone, KnownMotion(), 0.5, 3.0);
   std::vector<int> all(truth.c.size());
   for (size_t k = 0; k < all.size(); ++k) all[k] = static_cast<int>(k);
-  const Information6 info = PointToPointInformation(truth.c, all, truth.T_i_j);
+  const Information6 info = PointToPointInformation(truth.c, all, truth.T_i_j, DepthNoise{});
   RansacOptions options;
   options.inlier_reprojection = 50;  // isotropic noise moves pixels more than a depth camera does
 
