@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <fmt/format.h>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include <Eigen/Geometry>
@@ -13,8 +14,12 @@
 #include <fstream>
 #include <regex>
 
+#include "pipeline/core/camera.h"
 #include "pipeline/core/text.h"
 #include "pipeline/core/trajectory_io.h"
+#include "pipeline/synth/render.h"
+#include "pipeline/synth/scene.h"
+#include "pipeline/synth/trajectory.h"
 #include "tests/e2e/e2e_support.h"
 
 namespace recon::test {
@@ -104,6 +109,118 @@ void WriteEuroc(const fs::path& plain, const fs::path& out) {
     gt << fmt::format("{},{:.9f},{:.9f},{:.9f},{:.12f},{:.12f},{:.12f},{:.12f}\n", std::llround(p.t * 1e9),
                       body.translation().x(), body.translation().y(), body.translation().z(), q.w(), q.x(), q.y(), q.z());
   }
+}
+
+Eigen::Isometry3d FromRowMajor(const double (&m)[16]) {
+  Eigen::Matrix4d T;
+  for (int i = 0; i < 16; ++i) T(i / 4, i % 4) = m[i];
+  Eigen::Isometry3d out = Eigen::Isometry3d::Identity();
+  out.linear() = Eigen::Quaterniond(Eigen::Matrix3d(T.topLeftCorner<3, 3>())).normalized().toRotationMatrix();
+  out.translation() = T.topRightCorner<3, 1>();
+  return out;
+}
+
+// The view of the synthetic room through a camera with lens distortion: rendered by an ideal
+// pinhole camera with a margin, then every recorded pixel takes the ideal pixel its undistorted ray
+// hits.
+cv::Mat RenderDistorted(const synth::Scene& scene, const Intrinsics& k, const Eigen::Isometry3d& world_from_cam) {
+  const int margin = 120;
+  const Intrinsics ideal = Intrinsics::Of(k.width + 2 * margin, k.height + 2 * margin, k.fx, k.fy, k.cx + margin, k.cy + margin);
+  cv::Mat bgr, depth;
+  synth::RenderFrame(scene, ideal, world_from_cam, &bgr, &depth);
+  std::vector<cv::Point2f> pixels, rays;
+  for (int y = 0; y < k.height; ++y)
+    for (int x = 0; x < k.width; ++x) pixels.emplace_back(static_cast<float>(x), static_cast<float>(y));
+  const cv::Matx33d K(k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1);
+  const cv::Mat d = (cv::Mat_<double>(1, 5) << k.dist[0], k.dist[1], k.dist[2], k.dist[3], k.dist[4]);
+  cv::undistortPoints(pixels, rays, K, d);
+  cv::Mat map_x(k.height, k.width, CV_32FC1), map_y(k.height, k.width, CV_32FC1);
+  for (int i = 0; i < k.width * k.height; ++i) {
+    map_x.at<float>(i / k.width, i % k.width) = static_cast<float>(ideal.fx * rays[static_cast<size_t>(i)].x + ideal.cx);
+    map_y.at<float>(i / k.width, i % k.width) = static_cast<float>(ideal.fy * rays[static_cast<size_t>(i)].y + ideal.cy);
+  }
+  cv::Mat out, grey;
+  cv::remap(bgr, out, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
+  cv::cvtColor(out, grey, cv::COLOR_BGR2GRAY);
+  return grey;
+}
+
+// A recording as EuRoC's come and as the issue describes the one we will be run on: greyscale
+// 752x480 images with radial-tangential distortion, sensor.yaml with T_BS for both cameras (EuRoC's
+// published calibration: the cameras 11 cm apart and not parallel), no imu0/, and the ground truth
+// of the body frame as a TUM file beside mav0/. Rendered from the synthetic room at 20 Hz.
+TEST(StereoTest, AnUnrectifiedDistortedEurocRecordingRunsWithTheDefaults) {
+  TempDir dir("recon-stereo");
+  const fs::path rec = dir / "V1_synth", mav0 = rec / "mav0";
+  const Intrinsics cam0 = Intrinsics::Of(752, 480, 458.654, 457.296, 367.215, 248.375,
+                                         {-0.28340811, 0.07395907, 0.00019359, 1.76187114e-05, 0});
+  const Intrinsics cam1 = Intrinsics::Of(752, 480, 457.587, 456.134, 379.999, 255.238,
+                                         {-0.28368365, 0.07451284, -0.00010473, -3.55590700e-05, 0});
+  const double tbs0[16] = {0.0148655429818, -0.999880929698, 0.00414029679422, -0.0216401454975,
+                           0.999557249008,  0.0149672133247, 0.025715529948,   -0.064676986768,
+                           -0.0257744366974, 0.00375618835797, 0.999660727178, 0.00981073058949,
+                           0, 0, 0, 1};
+  const double tbs1[16] = {0.0125552670891, -0.999755099723, 0.0182237714554, -0.0198435579556,
+                           0.999598781151,  0.0130119051815, 0.0251588363115, 0.0453689425024,
+                           -0.0253898008918, 0.0179005838253, 0.999517347078, 0.00786212447038,
+                           0, 0, 0, 1};
+  const Eigen::Isometry3d body_from_cam0 = FromRowMajor(tbs0), body_from_cam1 = FromRowMajor(tbs1);
+  synth::SynthOptions o;
+  o.frames = 200;  // a 10 s loop at 20 Hz, of which the first 90 frames are written
+  o.fps = 20;
+  o.Check();
+  const synth::Scene scene = synth::Scene::Make(o.seed);
+  const synth::Trajectory trajectory(o);
+  const int n = 90;
+  fs::create_directories(mav0);
+  std::ofstream tum(rec / "ground_truth.tum");
+  for (const auto& [cam, k, body_from] : {std::tuple<const char*, Intrinsics, Eigen::Isometry3d>{"cam0", cam0, body_from_cam0},
+                                          {"cam1", cam1, body_from_cam1}}) {
+    fs::create_directories(mav0 / cam / "data");
+    std::ofstream csv(mav0 / cam / "data.csv");
+    csv << "#timestamp [ns],filename\n";
+    for (int i = 0; i < n; ++i) {
+      const double t = i / o.fps;
+      const long long ns = 1403715273262142976LL + static_cast<long long>(std::llround(t * 1e9));
+      const Eigen::Isometry3d world_from_cam0 = trajectory.WorldFromCam(t);
+      const Eigen::Isometry3d world_from_cam = world_from_cam0 * body_from_cam0.inverse() * body_from;
+      ASSERT_TRUE(cv::imwrite((mav0 / cam / "data" / fmt::format("{}.png", ns)).string(),
+                              RenderDistorted(scene, k, world_from_cam)));
+      csv << fmt::format("{},{}.png\n", ns, ns);
+      if (std::string(cam) == "cam0") {
+        const Eigen::Isometry3d body = world_from_cam0 * body_from_cam0.inverse();
+        const Eigen::Quaterniond q(body.linear());
+        tum << fmt::format("{:.9f} {:.9f} {:.9f} {:.9f} {:.12f} {:.12f} {:.12f} {:.12f}\n", ns * 1e-9,
+                           body.translation().x(), body.translation().y(), body.translation().z(), q.x(), q.y(), q.z(),
+                           q.w());
+      }
+    }
+    std::ofstream(mav0 / cam / "sensor.yaml")
+        << "%YAML:1.0\nsensor_type: camera\n" << Matrix4Yaml(body_from)
+        << fmt::format("rate_hz: 20\nresolution: [752, 480]\ncamera_model: pinhole\nintrinsics: [{}, {}, {}, {}]\n"
+                       "distortion_model: radial-tangential\ndistortion_coefficients: [{}, {}, {}, {}]\n",
+                       k.fx, k.fy, k.cx, k.cy, k.dist[0], k.dist[1], k.dist[2], k.dist[3]);
+  }
+  tum.close();
+  const fs::path work = dir / "work";
+  const CommandResult r = Recon({"run", rec.string(), "--work", work.string(), "-q"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto run = RunJson(work, "V1_synth");
+  EXPECT_EQ(run["session"]["format"], "euroc");
+  EXPECT_EQ(run["session"]["stereo"]["rectified_by_decode"], true);
+  EXPECT_GT(run["session"]["stereo"]["rectification_rotation_deg"].get<double>(), 0.1);
+  EXPECT_EQ(run["session"]["imu"], nullptr);
+  EXPECT_EQ(run["session"]["groundtruth"], "ground_truth.tum (body poses, moved into cam0 by its T_BS)");
+  EXPECT_EQ(run["metrics"]["associated"], n);
+  std::cerr << "distorted EuRoC layout: ATE " << Ate(work, "V1_synth") << " m\n";
+  EXPECT_LT(Ate(work, "V1_synth"), 0.01);
+  // Taken as cam0's poses (all stages cached: only the evaluation differs), the ground truth is off
+  // by cam0's 7 cm lever arm.
+  const CommandResult c = Recon({"run", rec.string(), "--work", work.string(), "--name", "as_camera", "-q", "--set",
+                                 "decode.groundtruth_frame=camera"});
+  ASSERT_EQ(c.exit_code, 0) << c.err;
+  std::cerr << "  ground truth taken as cam0's poses: ATE " << Ate(work, "as_camera") << " m\n";
+  EXPECT_GT(Ate(work, "as_camera"), 2 * Ate(work, "V1_synth"));
 }
 
 TEST(StereoTest, APlainStereoSessionRunsWithSemiGlobalAndWithSparseMatching) {
