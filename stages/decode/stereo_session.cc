@@ -164,6 +164,12 @@ void ReadEuroc(const fs::path& dir, const DecodeOptions& opts, SessionInfo* s, s
   } else if (const auto tum = FindTumBeside(beside)) {
     gt = ParseTumTrajectory(ReadInputFile(*tum), tum->string());
     s->groundtruth_file = fs::relative(*tum, dir).lexically_normal().string();
+    // A TUM file converted from EuRoC's CSV may keep its nanosecond stamps: no recording is 30 years
+    // long, so stamps past 1e15 are nanoseconds when the images' are seconds.
+    if (!gt.empty() && gt.front().t > 1e15 && !frames->empty() && frames->front().t < 1e12) {
+      for (StampedPose& p : gt) p.t *= 1e-9;
+      s->groundtruth_file += " (timestamps in ns)";
+    }
   }
   if (!gt.empty() && opts.groundtruth_frame != "camera") {
     // Poses of the body: the left camera is at world_from_body * T_BS(cam0).

@@ -221,6 +221,18 @@ TEST(StereoTest, AnUnrectifiedDistortedEurocRecordingRunsWithTheDefaults) {
   ASSERT_EQ(c.exit_code, 0) << c.err;
   std::cerr << "  ground truth taken as cam0's poses: ATE " << Ate(work, "as_camera") << " m\n";
   EXPECT_GT(Ate(work, "as_camera"), 2 * Ate(work, "V1_synth"));
+  // The TUM file with EuRoC's nanosecond stamps kept: read as nanoseconds, the same evaluation.
+  std::string ns_text;
+  ForEachDataLine(ReadFileOrDie(rec / "ground_truth.tum"), [&](int, const std::vector<std::string_view>& f) {
+    ns_text += fmt::format("{}", std::llround(std::stod(std::string(f[0])) * 1e9));
+    for (size_t k = 1; k < f.size(); ++k) ns_text += " " + std::string(f[k]);
+    ns_text += "\n";
+  });
+  std::ofstream(rec / "ground_truth.tum") << ns_text;
+  const CommandResult ns = Recon({"run", rec.string(), "--work", work.string(), "--name", "ns", "-q"});
+  ASSERT_EQ(ns.exit_code, 0) << ns.err;
+  EXPECT_EQ(RunJson(work, "ns")["metrics"]["associated"], n);
+  EXPECT_NEAR(Ate(work, "ns"), Ate(work, "V1_synth"), 1e-4);
 }
 
 TEST(StereoTest, APlainStereoSessionRunsWithSemiGlobalAndWithSparseMatching) {
