@@ -19,7 +19,7 @@ namespace {
 bool IsImage(const fs::path& p) {
   std::string e = p.extension().string();
   std::transform(e.begin(), e.end(), e.begin(), [](unsigned char c) { return std::tolower(c); });
-  return e == ".png" || e == ".jpg" || e == ".jpeg" || e == ".pgm" || e == ".ppm";
+  return e == ".png" || e == ".jpg" || e == ".jpeg";
 }
 
 std::vector<std::string> SortedImages(const fs::path& dir) {
@@ -191,7 +191,7 @@ void ReadPlain(const fs::path& dir, const DecodeOptions& opts, SessionInfo* s, s
   const auto right = SortedImages(dir / "right");
   s->rgb_listed = left.size();
   s->depth_listed = right.size();
-  if (left.empty()) throw InputError((dir / "left").string() + ": no images (PNG, JPEG, PGM or PPM)");
+  if (left.empty()) throw InputError((dir / "left").string() + ": no images (PNG or JPEG)");
   const fs::path times = dir / "times.txt";
   if (!fs::is_regular_file(times)) {
     // No timestamps: pairs by sorted file name at decode.fps.
