@@ -78,6 +78,12 @@ Action AddOverlayCommand(CLI::App* app, Logger* /*log*/) {
     double far = 0;
     cv::minMaxLoc(decoded.depth, nullptr, &far);
     far = std::max(far, near + 0.5);
+    const auto write = [&](const cv::Mat& image) {
+      const std::string ext = std::filesystem::path(a->out).extension().string();
+      WriteFileAtomic(a->out, ext == ".jpg" || ext == ".jpeg" ? EncodeJpeg(image, 85) : EncodePng(image, 6));
+      std::printf("%s\n", a->out.c_str());
+      return 0;
+    };
     if (session.stereo) {
       // The rectification check: the rectified pair as a red-cyan anaglyph (a point must only move
       // along its row), beside the depth from the pair.
@@ -93,10 +99,7 @@ Action AddOverlayCommand(CLI::App* app, Logger* /*log*/) {
       cv::merge(std::vector<cv::Mat>{r, r, l}, anaglyph);  // BGR: left in red, right in cyan
       cv::Mat both;
       cv::hconcat(anaglyph, Blend(decoded.colour, decoded.depth, near, far), both);
-      const std::string ext = std::filesystem::path(a->out).extension().string();
-      WriteFileAtomic(a->out, ext == ".jpg" || ext == ".jpeg" ? EncodeJpeg(both, 85) : EncodePng(both, 6));
-      std::printf("%s\n", a->out.c_str());
-      return 0;
+      return write(both);
     }
     // The raw depth, as a registered session would be read (stretched to the colour image).
     const cv::Mat raw = DecodeImage(ReadInputFile(session.dir / f.depth));
@@ -106,10 +109,7 @@ Action AddOverlayCommand(CLI::App* app, Logger* /*log*/) {
     cv::resize(raw_m, stretched, decoded.colour.size(), 0, 0, cv::INTER_NEAREST);
     cv::Mat both;
     cv::hconcat(Blend(decoded.colour, stretched, near, far), Blend(decoded.colour, decoded.depth, near, far), both);
-    const std::string ext = std::filesystem::path(a->out).extension().string();
-    WriteFileAtomic(a->out, ext == ".jpg" || ext == ".jpeg" ? EncodeJpeg(both, 85) : EncodePng(both, 6));
-    std::printf("%s\n", a->out.c_str());
-    return 0;
+    return write(both);
   };
 }
 

@@ -39,6 +39,8 @@ struct Intrinsics {
     return out;
   }
   std::string ToString() const;
+  // Every field with all its digits ("WxH;fx;fy;cx;cy;k1;k2;p1;p2;k3"), for cache keys.
+  std::string KeyText() const;
 
   // A camera from its size, focal lengths, principal point and (optional) distortion.
   static Intrinsics Of(int width, int height, double fx, double fy, double cx, double cy,

@@ -11,11 +11,6 @@
 namespace recon {
 namespace {
 
-std::string CameraText(const Intrinsics& k) {
-  return fmt::format("{}x{};{:.17g};{:.17g};{:.17g};{:.17g};{:.17g};{:.17g};{:.17g};{:.17g};{:.17g}", k.width,
-                     k.height, k.fx, k.fy, k.cx, k.cy, k.dist[0], k.dist[1], k.dist[2], k.dist[3], k.dist[4]);
-}
-
 void SaveFrame(const DecodedFrame& f, double depth_scale, EntryWriter* w) {
   w->AddFile("depth.rcdz", EncodeDepthBlob(f.depth, depth_scale));
   w->AddFile("colour.rcim", EncodeImageBlob(f.colour));
@@ -84,15 +79,15 @@ DecodeStage::DecodeStage(RunContext* ctx, const SessionInfo& session, const Deco
   def.frames.resize(n);
   // The camera matters to a frame's result only through undistortion (and the size check).
   const bool undistorts = options.undistort && session.intrinsics.HasDistortion();
-  std::string camera = undistorts ? CameraText(session.intrinsics)
+  std::string camera = undistorts ? session.intrinsics.KeyText()
                                   : fmt::format("{}x{}", session.intrinsics.width, session.intrinsics.height);
   // A depth camera of its own: depth is registered with its intrinsics and pose (registered sessions'
   // keys do not carry these, so they are unchanged); and the colour scale when it is not 1.
   if (session.depth_intrinsics) {
-    camera += "|depth " + CameraText(*session.depth_intrinsics) + "|colour_from_depth";
+    camera += "|depth " + session.depth_intrinsics->KeyText() + "|colour_from_depth";
     const Eigen::Matrix4d T = session.colour_from_depth.matrix();
     for (int i = 0; i < 12; ++i) camera += fmt::format(";{:.17g}", T(i / 4, i % 4));
-    if (!undistorts) camera += "|colour " + CameraText(session.intrinsics);  // projection into colour needs it all
+    if (!undistorts) camera += "|colour " + session.intrinsics.KeyText();  // projection into colour needs it all
   }
   if (options.colour_scale != 1) camera += fmt::format("|colour_scale {:.17g}", options.colour_scale);
   if (session.stereo) camera = StereoKeyText(*session.stereo, options.stereo);

@@ -43,11 +43,6 @@ cv::Mat DistCoeffs(const Intrinsics& k) {
   return (cv::Mat_<double>(1, 5) << k.dist[0], k.dist[1], k.dist[2], k.dist[3], k.dist[4]);
 }
 
-std::string CameraKey(const Intrinsics& k) {
-  return fmt::format("{}x{};{:.17g};{:.17g};{:.17g};{:.17g};{:.17g};{:.17g};{:.17g};{:.17g};{:.17g}", k.width,
-                     k.height, k.fx, k.fy, k.cx, k.cy, k.dist[0], k.dist[1], k.dist[2], k.dist[3], k.dist[4]);
-}
-
 cv::Mat Grey(const cv::Mat& img) {
   if (img.channels() == 1) return img;
   cv::Mat g;
@@ -201,7 +196,7 @@ double StereoRig::DepthSigma(double z, double disparity_sigma) const {
 }
 
 std::string StereoRig::KeyText() const {
-  std::string s = "left " + CameraKey(left) + "|right " + CameraKey(right) + "|right_from_left";
+  std::string s = "left " + left.KeyText() + "|right " + right.KeyText() + "|right_from_left";
   const Eigen::Matrix4d T = right_from_left.matrix();
   for (int i = 0; i < 12; ++i) s += fmt::format(";{:.17g}", T(i / 4, i % 4));
   return s;
