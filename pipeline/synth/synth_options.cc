@@ -47,6 +47,8 @@ void SynthOptions::Describe(OptionVisitor& v) {
   v.Field("loop_radius_y", &loop_radius_y, Range(0.2, 0.8).Doc("loop half-axis along world y, m"));
   v.Field("camera_height", &camera_height, Range(0.9, 1.8).Doc("mean camera height, m"));
   v.Field("lap_duration", &lap_duration, AtLeast(0).Doc("s per lap; 0 = the whole session (closed loop)"));
+  v.Field("start_lap", &start_lap,
+          Range(0, 1).OpenMax().Doc("start this fraction of a lap along the path (same room, another start pose)"));
   v.Field("shake", &shake, Range(0, 0.05).Doc("hand-shake amplitude of the position, m"));
   v.Field("shake_angle_deg", &shake_angle_deg,
           Range(0, 3).Doc("hand-shake amplitude of the orientation, degrees").RenamedFrom("shake_angle"));

@@ -38,6 +38,8 @@ struct SynthOptions {
   double loop_radius_y = 0.7;    // half-axis of the elliptic loop along world y, m
   double camera_height = 1.4;    // mean camera height above the floor, m
   double lap_duration = 0;       // s per lap of the loop; 0 = the whole session (it ends where it starts)
+  double start_lap = 0;          // the session starts this fraction of a lap along the path (another start
+                                 // pose in the same room: the room depends on the seed alone)
   double shake = 0.004;          // hand-shake amplitude of the position, m
   double shake_angle_deg = 0.3;      // hand-shake amplitude of the orientation, degrees
   double sway_deg = 0;           // fast rotation: extra pitch and roll swings of this amplitude at ~1 and ~1.3 Hz, deg

@@ -48,6 +48,7 @@ Trajectory::Trajectory(const SynthOptions& o)
       period_(o.lap_duration > 0 ? o.lap_duration : o.Duration()),
       radius_x_(o.loop_radius_x),
       radius_y_(o.loop_radius_y) {
+  start_ = o.start_lap * period_;
   Rng rng(StreamSeed(o.seed, Stream::kTrajectory));
   const double p = period_;
   const auto phase = [&] { return rng.Uniform(0, kTwoPi); };
@@ -90,7 +91,8 @@ Trajectory::Trajectory(const SynthOptions& o)
 
 Eigen::Isometry3d Trajectory::WorldFromCam(double t) const { return State(t).world_from_cam; }
 
-TrajectoryState Trajectory::State(double t) const {
+TrajectoryState Trajectory::State(double session_t) const {
+  const double t = session_t + start_;  // every waveform is periodic over a lap: a later start, the same path
   const double th = theta_.Value(t), th1 = theta_.Rate(t), th2 = theta_.Accel(t);
   const double c = std::cos(th), s = std::sin(th);
   TrajectoryState st;

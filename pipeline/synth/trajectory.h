@@ -56,6 +56,7 @@ class Trajectory {
  private:
   double duration_ = 0;
   double period_ = 0;
+  double start_ = 0;  // s along the path at the session's t = 0 (start_lap)
   double radius_x_ = 1, radius_y_ = 1;
   Waveform theta_;                        // angle along the loop, rad
   Waveform height_;                       // camera height, m

@@ -327,3 +327,31 @@ TEST(SynthDepthNoiseTest, HolesOutliersQuantisationAndStreams) {
 
 }  // namespace
 }  // namespace recon::synth
+
+namespace recon::synth {
+namespace {
+
+// start_lap starts the session further along the same path: its pose at t is the first session's at
+// t + start_lap * lap, for poses, velocities and angular velocities alike (the IMU follows).
+TEST(SynthTrajectory, StartLapIsTheSamePathFromALaterPoint) {
+  SynthOptions a;
+  a.frames = 150;
+  a.seed = 4;
+  SynthOptions b = a;
+  b.start_lap = 0.5;
+  const Trajectory ta(a), tb(b);
+  const double lap = ta.LapDuration();
+  for (double t : {0.0, 0.7, 2.4, 4.9}) {
+    const double ta_t = std::fmod(t + 0.5 * lap, lap);
+    const TrajectoryState sa = ta.State(ta_t), sb = tb.State(t);
+    EXPECT_LT((sa.world_from_cam.translation() - sb.world_from_cam.translation()).norm(), 1e-9) << t;
+    EXPECT_LT((sa.world_from_cam.linear() - sb.world_from_cam.linear()).norm(), 1e-9) << t;
+    EXPECT_LT((sa.angular_velocity - sb.angular_velocity).norm(), 1e-9) << t;
+    EXPECT_LT((sa.velocity - sb.velocity).norm(), 1e-9) << t;
+  }
+  // And it does start somewhere else.
+  EXPECT_GT((ta.WorldFromCam(0).translation() - tb.WorldFromCam(0).translation()).norm(), 0.5);
+}
+
+}  // namespace
+}  // namespace recon::synth
