@@ -3,7 +3,7 @@
 find_package(Ceres REQUIRED)
 
 recon_add_module(stage_optimisation_core
-  SOURCES pose_graph.cc optimiser.cc anchoring.cc
+  SOURCES pose_graph.cc optimiser.cc anchoring.cc rigid_placement.cc
   PUBLIC_DEPS recon_core recon_config Eigen3::Eigen nlohmann_json::nlohmann_json
   PRIVATE_DEPS Ceres::ceres fmt::fmt)
 
