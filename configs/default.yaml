@@ -271,6 +271,16 @@ mono:
   max_iterations: 20               # Levenberg-Marquardt iterations per adjustment
   seed: 1                          # RANSAC sampling and vocabulary training
 
+# localize: recon localize, placing a session in a saved run's map.
+localize:
+  candidates: 5                    # map keyframes verified per tried frame (best bag-of-words scores)
+  agree_m: 0.05                    # m: placements agree within this translation
+  agree_deg: 3                     # deg: and this rotation
+  min_agreeing: 2                  # frames with agreeing placements the session needs to be localised
+  appearance_seed: true            # a placement hypothesis must start from an appearance-verified placement (2D+3D or strict 2D), not 3D alone
+  stride: 1                        # every stride-th frame is tried against the map (keyframes always)
+  solve: rigid                     # rigid: the session moved as one | graph: its keyframe graph may bend
+
 # export: which maps to write, from which frames.
 export:
   mesh: true                       # write mesh.glb and mesh.ply (TSDF fusion + marching cubes)

@@ -1,4 +1,4 @@
-add_executable(recon main.cc cmd_eval.cc cmd_inspect.cc cmd_run.cc cmd_synth.cc cmd_report.cc)
+add_executable(recon main.cc cmd_eval.cc cmd_inspect.cc cmd_run.cc cmd_localize.cc cmd_synth.cc cmd_report.cc)
 target_compile_options(recon PRIVATE ${RECON_WARNINGS})
 target_link_libraries(recon PRIVATE recon_pipeline recon_manifest recon_eval recon_synth CLI11::CLI11
                                     nlohmann_json::nlohmann_json)

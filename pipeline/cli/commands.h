@@ -15,6 +15,7 @@ class Logger;
 using Action = std::function<int()>;
 
 Action AddRunCommand(CLI::App* app, Logger* log);
+Action AddLocalizeCommand(CLI::App* app, Logger* log);
 Action AddEvalCommand(CLI::App* app, Logger* log);
 Action AddSynthCommand(CLI::App* app, Logger* log);
 Action AddInspectCommand(CLI::App* app, Logger* log);

@@ -41,6 +41,8 @@ int main(int argc, char** argv) {
     actions[sub] = fn(sub, &log);
   };
   add("run", "Run the pipeline on a session folder (cached per stage and item).", recon::AddRunCommand);
+  add("localize", "Place a session in a saved run's map (localisation; the map is not changed).",
+      recon::AddLocalizeCommand);
   add("eval", "Evaluate a TUM trajectory against ground truth (ATE, RPE).", recon::AddEvalCommand);
   add("synth", "Generate a synthetic RGB-D + IMU session with exact ground truth.", recon::AddSynthCommand);
   add("inspect", "Show what a work directory's cache and runs hold.", recon::AddInspectCommand);

@@ -194,6 +194,7 @@ json ToJson(const RunManifest& m) {
                                                             {"metrics_odometry", &m.metrics_odometry},
                                                             {"metrics_pose_graph", &m.metrics_pose_graph},
                                                             {"mono", &m.mono},
+                                                            {"localize", &m.localize},
                                                             {"stage_sections", &m.stage_sections},
                                                             {"shard", &m.shard}};
   for (const auto& [key, value] : open_ended)
@@ -249,6 +250,7 @@ RunManifest RunManifestFromJson(const json& j, const std::string& source) {
   f.Get("metrics_odometry", &m.metrics_odometry, AsObject);
   f.Get("metrics_pose_graph", &m.metrics_pose_graph, AsObject);
   f.Get("mono", &m.mono, AsObject);
+  f.Get("localize", &m.localize, AsObject);
   f.Get("stage_sections", &m.stage_sections, AsObject);
   f.Get("shard", &m.shard, AsObject);
   return m;

@@ -94,6 +94,7 @@ struct RunManifest {
   nlohmann::json metrics_odometry;  // the same for the odometry-only trajectory
   nlohmann::json metrics_pose_graph;  // and for the pose graph's alone (when bundle adjustment ran)
   nlohmann::json mono;              // a monocular run: tracked frames, keyframes, landmarks, loops
+  nlohmann::json localize;          // a recon localize run: the map, placements, frames localised
   nlohmann::json stage_sections;    // stage -> the config sections in its cache keys
   nlohmann::json shard;             // a shard's run only: {"frames": [A, B]} or {"pairs": [A, B]}
 

@@ -42,6 +42,7 @@ void CheckStageName(const std::vector<std::string>& names, const std::string& na
 void EvaluateEarlier(const SessionInfo& session, const std::vector<StampedPose>& trajectory, const PipelineConfig& cfg,
                      const char* key, const char* file, nlohmann::json* m) {
   if (!cfg.run.evaluate || session.groundtruth_file.empty()) return;
+  if (trajectory.empty()) return;  // nothing placed (a session not localised): its own summary says why
   const std::vector<StampedPose>& gt = session.groundtruth;
   try {
     nlohmann::json j = MetricsToJson(EvaluateTrajectory(gt, trajectory, cfg.eval));
@@ -77,6 +78,7 @@ void Evaluate(const SessionInfo& session, const std::vector<StampedPose>& trajec
               const std::vector<double>& keyframe_times, const PipelineConfig& cfg, Logger* log,
               const std::filesystem::path& run_dir, nlohmann::json* m) {
   if (!cfg.run.evaluate || session.groundtruth_file.empty()) return;
+  if (trajectory.empty()) return;  // nothing placed (a session not localised): its own summary says why
   const std::vector<StampedPose>& gt = session.groundtruth;
   try {
     const TrajectoryMetrics metrics = EvaluateTrajectory(gt, trajectory, cfg.eval);
@@ -257,8 +259,8 @@ RunResult RunPipeline(const RunRequest& req, const PipelineConfig& cfg, const Co
     return FormatStageTable(stats, seconds);
   };
   auto finish_ok = [&]() {
-    const std::string table = finish("ok");
-    log->Info("stage summary:\n{}", table);
+    const std::string summary_table = finish("ok");
+    log->Info("stage summary:\n{}", summary_table);
     log->Info("outputs in {}", result.run_dir.string());
     return result;
   };

@@ -47,6 +47,7 @@ ConfigLoader MakeConfigLoader(PipelineConfig* c) {
                   &c->optimisation),
       MakeSection("ba", "ba: keyframe bundle adjustment (poses and landmarks) after the pose graph.", &c->ba),
       MakeSection("mono", "mono: monocular tracking and mapping (sessions without depth; replaces registration to ba).", &c->mono),
+      MakeSection("localize", "localize: recon localize, placing a session in a saved run's map.", &c->localize),
       MakeSection("export", "export: which maps to write, from which frames.", &c->exporting.export_options),
       MakeSection("tsdf", "export, mesh: TSDF fusion in sparse voxel blocks.", &c->exporting.tsdf),
       MakeSection("mesh", "export, mesh: marching cubes and clean-up.", &c->exporting.mesh),

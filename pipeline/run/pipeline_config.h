@@ -16,6 +16,7 @@
 #include "stages/loop_closure/vocabulary.h"
 #include "stages/ba/ba_stage.h"
 #include "stages/mono/mono_tracker.h"
+#include "stages/localize/localize.h"
 #include "stages/optimisation/optimiser.h"
 #include "stages/registration/global_registration.h"
 #include "stages/registration/icp.h"
@@ -53,6 +54,7 @@ struct PipelineConfig {
   OptimiserOptions optimisation;
   BaOptions ba;
   MonoOptions mono;  // monocular sessions only
+  LocalizeOptions localize;  // recon localize only
   ExportConfig exporting;
   EvalOptions eval;
 };

@@ -4,6 +4,8 @@
 
 #include "pipeline/core/edge.h"
 #include "pipeline/core/error.h"
+#include "pipeline/core/rigid.h"
+#include "pipeline/eval/map_frame.h"
 #include "stages/export/ply_writer.h"
 #include "pipeline/core/fs.h"
 #include "pipeline/core/trajectory_io.h"
@@ -221,6 +223,7 @@ void StepMono(StageStep& s) {
 }  // namespace
 
 const std::vector<StampedPose>* StageResults::Trajectory() const {
+  if (localize) return &localize->trajectory;
   if (mono) return &mono->trajectory;
   if (ba) return &ba->trajectory;
   if (optimisation) return &optimisation->trajectory;
@@ -278,6 +281,60 @@ const StageTable& MonoStages() {
         "monocular tracking, keyframes, landmarks, Sim(3) loops and bundle adjustment; the trajectory up to scale"},
        StepMono, /*trajectory=*/true},
   };
+  return table;
+}
+
+StageTable LocalizeStages(std::shared_ptr<const SavedMap> map) {
+  StageTable table;
+  for (const PipelineStage& s : DefaultStages())
+    if (s.decl.name != ExportStage::kName) table.push_back(s);
+  const auto step = [map](StageStep& s) {
+    StageResults& r = s.results;
+    const PipelineConfig& c = s.config;
+    const LocalizeInputs in{*map, *r.features, r.features_3d.get(), *r.optimisation, *r.Trajectory(),
+                            r.registration->frames};
+    const LocalizeConfig lc{c.localize,  c.matching, c.ransac,          c.registration.refine,
+                            RegistrationStage::Uses3d(c.registration), c.global, c.icp,
+                            c.registration.combine,   c.loop_acceptance,  c.optimisation};
+    r.localize = LocalizeStage(&s.ctx, in, lc).Run();
+    const LocalizeResult& l = *r.localize;
+    WriteFileAtomic(s.run_dir / "own_trajectory.txt", FormatTumTrajectory(in.trajectory));
+    WriteFileAtomic(s.run_dir / "trajectory.txt", FormatTumTrajectory(l.trajectory));
+    nlohmann::json j = l.summary;
+    nlohmann::json frames = nlohmann::json::array();
+    for (size_t k = 0; k < l.status.size(); ++k)
+      frames.push_back({{"frame", r.registration->frames[k]}, {"t", in.trajectory[k].t},
+                        {"status", LocalizeStatusName(l.status[k])}});
+    j["frames"] = frames;
+    j["map_run_dir"] = map->run_dir.string();
+    // In the map's ground-truth frame: the map run aligned to its own ground truth once (map_frame.h),
+    // that alignment applied unchanged to this session.
+    if (map->groundtruth.size() >= 3 && !r.session.groundtruth.empty() && !l.trajectory.empty()) {
+      const double max_dt = EvalOptions().max_dt;
+      const Similarity a = AlignPoses(map->groundtruth, map->trajectory, max_dt, map->view_distance_m);
+      j["ate_in_map_frame"] = ErrorsInFrame(r.session.groundtruth, l.trajectory, a, max_dt);
+      j["ate_in_map_frame"]["map_own"] = ErrorsInFrame(map->groundtruth, map->trajectory, a, max_dt);
+      j["ate_in_map_frame"]["alignment"] = fmt::format(
+          "the map run's poses aligned to its ground truth once (positions and orientations at a viewing distance "
+          "of {:.2f} m), applied unchanged", map->view_distance_m);
+    }
+    WriteFileAtomic(s.run_dir / "localize.json", j.dump(1) + "\n");
+    nlohmann::json summary = l.summary;
+    summary.erase("placement_list");
+    if (j.contains("ate_in_map_frame")) summary["ate_in_map_frame"] = j["ate_in_map_frame"];
+    s.manifest["localize"] = summary;
+    s.manifest["outputs"]["trajectory"] = "trajectory.txt";
+    s.manifest["outputs"]["own_trajectory"] = "own_trajectory.txt";
+    s.manifest["outputs"]["localize"] = "localize.json";
+    if (!l.summary.value("localised", false))
+      s.ctx.log().Warn("not localised against {}: {}", map->run, l.summary.value("reason", std::string("?")));
+  };
+  table.push_back({StageDecl{LocalizeStage::kName, LocalizeStage::kVersion, Granularity::kSession,
+                             {"features", "features_3d", "optimisation", "ba"},
+                             {"localize", "matching", "ransac", "registration", "global", "icp", "loop_acceptance",
+                              "optimisation"},
+                             "the session placed in a saved run's map: trajectory in the map's frame, per-frame status"},
+                   step, /*trajectory=*/true});
   return table;
 }
 

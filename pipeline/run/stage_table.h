@@ -25,6 +25,7 @@
 #include "stages/loop_closure/loop_closure_stage.h"
 #include "stages/ba/ba_stage.h"
 #include "stages/mono/mono_stage.h"
+#include "stages/localize/localize.h"
 #include "stages/optimisation/optimisation_stage.h"
 #include "stages/registration/registration_stage.h"
 
@@ -47,6 +48,7 @@ struct StageResults {
   std::optional<OptimisationResult> optimisation;
   std::optional<BaResult> ba;
   std::optional<MonoResult> mono;  // a monocular session (MonoStages())
+  std::optional<LocalizeResult> localize;  // recon localize (LocalizeStages())
   // Results of stages that are not in DefaultStages() (a table extended by a test or a tool), by stage name.
   std::map<std::string, std::shared_ptr<void>> extra;
 
@@ -84,6 +86,10 @@ const StageTable& DefaultStages();
 // A monocular session's table: decode -> depth_filter -> features -> mono (tracking, mapping, loops,
 // bundle adjustment; trajectory.txt up to scale, cloud.ply of the landmarks; no dense maps).
 const StageTable& MonoStages();
+
+// recon localize's table: the default one up to ba (the session's own trajectory), then localize
+// (the session placed in `map`'s frame: trajectory.txt, localize.json). No maps are exported.
+StageTable LocalizeStages(std::shared_ptr<const SavedMap> map);
 
 // The names, in order.
 std::vector<std::string> StageNamesOf(const StageTable& table);

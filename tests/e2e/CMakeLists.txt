@@ -32,6 +32,8 @@ recon_add_test(e2e_sensors_test SOURCES sensors_test.cc DEPS recon_e2e_support r
 recon_add_test(e2e_stereo_test SOURCES stereo_test.cc DEPS recon_e2e_support recon_core recon_synth opencv_imgcodecs opencv_imgproc opencv_calib3d fmt::fmt)
 # Issue 24: monocular sessions.
 recon_add_test(e2e_mono_test SOURCES mono_test.cc DEPS recon_e2e_support recon_core fmt::fmt)
+# Issue 23: recon localize.
+recon_add_test(e2e_localize_test SOURCES localize_test.cc DEPS recon_e2e_support recon_core fmt::fmt)
 # A real single-node Slurm (scripts/slurm-local); .ci/run checks that these ran.
 recon_add_test(e2e_slurm_test LABELS slurm SOURCES slurm_test.cc DEPS recon_e2e_support)
 # Not under the sanitizers: their runtimes start threads of their own.
