@@ -17,6 +17,7 @@ recon_add_test(e2e_batch_test SOURCES batch_test.cc DEPS recon_e2e_support)
 recon_add_test(e2e_imu_fusion_test SOURCES imu_fusion_test.cc DEPS recon_e2e_support recon_core fmt::fmt)
 recon_add_test(e2e_run_folder_test SOURCES run_folder_test.cc DEPS recon_e2e_support)
 recon_add_shared_test(e2e_shared_test SOURCES shared_data_test.cc DEPS recon_e2e_support recon_core)
+recon_add_shared_test(e2e_localize_shared_test SOURCES localize_shared_test.cc DEPS recon_e2e_support recon_core)
 # Issue 19: wrong loops with real appearance injected through a stage before loop_closure.
 add_library(recon_injected_loops STATIC injected_loops.cc)
 target_link_libraries(recon_injected_loops PUBLIC recon_e2e_support recon_pipeline fmt::fmt)
