@@ -84,6 +84,15 @@ TEST(LocalizeE2E, AMapRunThatIsNotACompleteRunIsExit3NamingIt) {
   EXPECT_EQ(half.exit_code, 3);
   EXPECT_NE(half.err.find("no vocabulary stage"), std::string::npos) << half.err;
   EXPECT_FALSE(fs::exists(work / "runs" / (DeskSession().filename().string() + ".in.half")));
+  // A monocular run is complete but up to scale, with no depth to verify a placement with.
+  ASSERT_EQ(Recon({"run", DeskSession().string(), "--work", work.string(), "--name", "mono", "--set",
+                   "decode.mode=mono"})
+                .exit_code,
+            0);
+  const CommandResult mono =
+      Recon({"localize", (work / "runs/mono").string(), DeskSession().string(), "--work", work.string()});
+  EXPECT_EQ(mono.exit_code, 3);
+  EXPECT_NE(mono.err.find("runs/mono/run.json: a monocular run"), std::string::npos) << mono.err;
 }
 
 }  // namespace
