@@ -8,6 +8,7 @@
 
 #include "pipeline/core/association.h"
 #include "pipeline/core/error.h"
+#include "pipeline/core/rigid.h"
 
 namespace recon {
 
@@ -24,11 +25,6 @@ std::vector<std::pair<size_t, size_t>> Pairs(const std::vector<StampedPose>& est
   for (const StampedPose& p : est) te.push_back(p.t);
   for (const StampedPose& p : gt) tg.push_back(p.t);
   return AssociateByTime(te, tg, max_dt);
-}
-
-double AngleDeg(const Eigen::Matrix3d& R) {
-  const double c = std::clamp((R.trace() - 1.0) / 2.0, -1.0, 1.0);
-  return std::acos(c) * 180.0 / M_PI;
 }
 
 }  // namespace
@@ -66,7 +62,7 @@ nlohmann::json ErrorsInFrame(const std::vector<StampedPose>& groundtruth_in, con
   for (const auto& [e, g] : Pairs(est, gt, max_dt)) {
     const Eigen::Vector3d p = a.scale * (a.rotation * est[e].world_from_cam.translation()) + a.translation;
     trans.push_back((gt[g].world_from_cam.translation() - p).norm());
-    rot.push_back(AngleDeg(gt[g].world_from_cam.linear().transpose() * a.rotation * est[e].world_from_cam.linear()));
+    rot.push_back(RotationDeg(Eigen::Matrix3d(gt[g].world_from_cam.linear().transpose() * a.rotation * est[e].world_from_cam.linear())));
   }
   const ErrorStats t = ComputeErrorStats(trans), r = ComputeErrorStats(rot);
   return {{"associated", t.count}, {"rmse_m", t.rmse}, {"median_m", t.median}, {"max_m", t.max},

@@ -144,12 +144,7 @@ LocalizeResult LocalizeStage::Run() {
           edge = CombineEstimates(r.edge, r3.edge, *mc, *cloud, config_.combine);
         }
         const LoopVerdict verdict = JudgeVerification(edge, config_.acceptance, [&] {
-          if (!cloud || !mc) return std::numeric_limits<double>::infinity();
-          double voxel = std::max(mc->voxel_size, cloud->voxel_size);
-          if (!config_.icp.voxel_levels.empty())
-            voxel = std::max(voxel, *std::min_element(config_.icp.voxel_levels.begin(), config_.icp.voxel_levels.end()));
-          return ExpectedAlignedRmse(voxel, DepthSigmaRms(mc->points, config_.icp.depth_noise),
-                                     DepthSigmaRms(cloud->points, config_.icp.depth_noise));
+          return cloud && mc ? ExpectedIcpRmse(*mc, *cloud, config_.icp) : std::numeric_limits<double>::infinity();
         });
         if (!verdict.accepted) continue;
         Placement p;

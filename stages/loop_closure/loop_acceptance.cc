@@ -1,5 +1,7 @@
 #include "stages/loop_closure/loop_acceptance.h"
 
+#include <algorithm>
+
 #include <fmt/format.h>
 
 #include <cmath>
@@ -29,6 +31,12 @@ void LoopAcceptanceOptions::Check() const { CheckSpecs(*this); }
 
 double ExpectedAlignedRmse(double voxel, double sigma_i, double sigma_j) {
   return std::sqrt(voxel * voxel / 6.0 + sigma_i * sigma_i + sigma_j * sigma_j);
+}
+
+double ExpectedIcpRmse(const CloudFeatures& ci, const CloudFeatures& cj, const IcpOptions& icp) {
+  double voxel = std::max(ci.voxel_size, cj.voxel_size);
+  if (!icp.voxel_levels.empty()) voxel = std::max(voxel, *std::min_element(icp.voxel_levels.begin(), icp.voxel_levels.end()));
+  return ExpectedAlignedRmse(voxel, DepthSigmaRms(ci.points, icp.depth_noise), DepthSigmaRms(cj.points, icp.depth_noise));
 }
 
 double DepthSigmaRms(const std::vector<Eigen::Vector3f>& points_in_camera, const DepthNoise& noise) {

@@ -15,6 +15,8 @@
 #include "pipeline/config/options.h"
 #include "pipeline/core/depth_noise.h"
 #include "pipeline/core/edge.h"
+#include "stages/features/cloud_features.h"
+#include "stages/registration/icp.h"
 
 namespace recon {
 
@@ -63,6 +65,10 @@ double ExpectedAlignedRmse(double voxel, double sigma_i, double sigma_j);
 // The RMS over a cloud's points of the Kinect depth noise at their depths (Nguyen, Izadi & Lovell
 // 2012, KinectDepthSigma), m; 0 for an empty cloud.
 double DepthSigmaRms(const std::vector<Eigen::Vector3f>& points_in_camera, const DepthNoise& noise);
+
+// ExpectedAlignedRmse of two keyframe clouds as ICP measures it: at its finest level, whose points are
+// the clouds' own when they are coarser, with each cloud's noise from `icp.depth_noise`.
+double ExpectedIcpRmse(const CloudFeatures& ci, const CloudFeatures& cj, const IcpOptions& icp);
 
 // The first test of a verified candidate, on its cached verification edge: agreeing 2D and 3D
 // estimates are accepted; disagreeing ones are rejected; a single estimate must pass the strict test

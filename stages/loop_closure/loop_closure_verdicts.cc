@@ -39,12 +39,7 @@ double LoopClosureStage::ExpectedRmse(const Candidate& c) const {
   const size_t fi = keyframes_->frames[c.match];
   const CandidateView view = LaterView(c);
   if (!clouds_->Has(fi) || !view.clouds->Has(view.frame)) return std::numeric_limits<double>::infinity();
-  const CloudFeatures ci = clouds_->Get(fi), cj = view.clouds->Get(view.frame);
-  // ICP's RMSE is taken at its finest level, whose points are the clouds' own when they are coarser.
-  double voxel = std::max(ci.voxel_size, cj.voxel_size);
-  if (!icp_.voxel_levels.empty())
-    voxel = std::max(voxel, *std::min_element(icp_.voxel_levels.begin(), icp_.voxel_levels.end()));
-  return ExpectedAlignedRmse(voxel, DepthSigmaRms(ci.points, icp_.depth_noise), DepthSigmaRms(cj.points, icp_.depth_noise));
+  return ExpectedIcpRmse(clouds_->Get(fi), view.clouds->Get(view.frame), icp_);
 }
 
 LoopClosureResult LoopClosureStage::Decide(const std::vector<Candidate>& candidates,

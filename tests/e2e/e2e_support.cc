@@ -5,9 +5,11 @@
 
 #include <gtest/gtest.h>
 
+#include <fstream>
 #include <sstream>
 
 #include "pipeline/core/hash.h"
+#include "pipeline/core/text.h"
 #include "pipeline/manifest/run_layout.h"
 #include "pipeline/manifest/run_manifest.h"
 
@@ -77,6 +79,27 @@ pid_t SpawnQuiet(const std::vector<std::string>& args) {
     ::_exit(127);
   }
   return pid;
+}
+
+void CutSession(const std::filesystem::path& from, const std::filesystem::path& to, size_t first, size_t end) {
+  namespace fs = std::filesystem;
+  fs::create_directories(to);
+  std::vector<double> times;
+  ForEachDataLine(ReadFileOrDie(from / "rgb.txt"),
+                  [&](int, const std::vector<std::string_view>& f) { times.push_back(std::stod(std::string(f[0]))); });
+  ASSERT_LT(first, end);
+  ASSERT_LE(end, times.size());
+  const double t0 = times[first] - 1e-4, t1 = end < times.size() ? times[end] - 1e-4 : 1e18;
+  for (const char* list : {"rgb.txt", "depth.txt"}) {
+    std::ofstream out(to / list);
+    ForEachDataLine(ReadFileOrDie(from / list), [&](int, const std::vector<std::string_view>& f) {
+      const double t = std::stod(std::string(f[0]));
+      if (t >= t0 && t < t1) out << f[0] << " " << f[1] << "\n";
+    });
+  }
+  for (const char* name : {"rgb", "depth"}) fs::create_directory_symlink(fs::absolute(from / name), to / name);
+  for (const char* name : {"groundtruth.txt", "session.yaml"})
+    if (fs::exists(from / name)) fs::copy_file(from / name, to / name);
 }
 
 }  // namespace recon::test

@@ -38,6 +38,10 @@ std::vector<std::string> Lines(const std::string& text);
 // The fr1/desk 9-frame sample session in the repository.
 std::filesystem::path DeskSession();
 
+// The frames [first, end) of a TUM session by colour index: rgb.txt and depth.txt cut to their time
+// window, the image folders linked, the ground truth (whole) and session.yaml copied.
+void CutSession(const std::filesystem::path& from, const std::filesystem::path& to, size_t first, size_t end);
+
 // Starts args[0] (a path) with args as its argv, stdout and stderr to /dev/null, and returns at once
 // with its pid (the caller signals and waits for it).
 pid_t SpawnQuiet(const std::vector<std::string>& args);

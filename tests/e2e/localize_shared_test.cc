@@ -3,37 +3,12 @@
 // through the first half's own ground-truth alignment; fr1/desk against the teddy map is placed nowhere.
 #include <gtest/gtest.h>
 
-#include <fstream>
-
-#include "pipeline/core/text.h"
 #include "tests/e2e/e2e_support.h"
 
 namespace recon::test {
 namespace {
 
 namespace fs = std::filesystem;
-
-// The frames [first, end) of a TUM session by colour index: rgb.txt and depth.txt cut to their time
-// window, the image folders linked, the ground truth (whole) and session.yaml copied.
-void CutSession(const fs::path& from, const fs::path& to, size_t first, size_t end) {
-  fs::create_directories(to);
-  std::vector<double> times;
-  ForEachDataLine(ReadFileOrDie(from / "rgb.txt"),
-                  [&](int, const std::vector<std::string_view>& f) { times.push_back(std::stod(std::string(f[0]))); });
-  ASSERT_LT(first, end);
-  ASSERT_LE(end, times.size());
-  const double t0 = times[first] - 1e-4, t1 = end < times.size() ? times[end] - 1e-4 : 1e18;
-  for (const char* list : {"rgb.txt", "depth.txt"}) {
-    std::ofstream out(to / list);
-    ForEachDataLine(ReadFileOrDie(from / list), [&](int, const std::vector<std::string_view>& f) {
-      const double t = std::stod(std::string(f[0]));
-      if (t >= t0 && t < t1) out << f[0] << " " << f[1] << "\n";
-    });
-  }
-  for (const char* name : {"rgb", "depth"}) fs::create_directory_symlink(fs::absolute(from / name), to / name);
-  for (const char* name : {"groundtruth.txt", "session.yaml"})
-    if (fs::exists(from / name)) fs::copy_file(from / name, to / name);
-}
 
 // The second half in the first's map: {RMSE in the map's frame, frames with a pose, frames}.
 nlohmann::json LocaliseHalves(const fs::path& session, size_t half, size_t frames, const TempDir& tmp) {
