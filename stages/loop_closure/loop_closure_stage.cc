@@ -287,7 +287,17 @@ LoopClosureResult LoopClosureStage::Run() {
   items.Run();
   std::vector<Edge> edges;
   edges.reserve(candidates.size());
-  for (size_t k = 0; k < candidates.size(); ++k) edges.push_back(items.Get(k));
+  for (size_t k = 0; k < candidates.size(); ++k) {
+    // The key names the images, not their place in the session: an entry made by another session with
+    // the same frames (a cut or a sub-range of this one) holds its own keyframe numbers.
+    Edge e = items.Get(k);
+    const size_t fi = keyframes_->frames[candidates[k].match], fj = keyframes_->frames[candidates[k].query];
+    e.i = static_cast<int>(fi);
+    e.j = static_cast<int>(fj);
+    e.t_i = session_->frames[fi].t;
+    e.t_j = session_->frames[fj].t;
+    edges.push_back(std::move(e));
+  }
   result = Decide(candidates, edges);
   result.keyframes = keyframes_->frames;
   return result;

@@ -184,6 +184,12 @@ Edge RegistrationStage::Pair(size_t a, size_t b, const std::optional<PosePredict
       },
       [](const Edge& e, EntryWriter* w) { w->SetMeta(EdgeToJson(e)); },
       [](const CacheEntry& e) { return EdgeFromJson(e.meta()); }, stats);
+  // The key names the images, not their place in the session: an entry made by another session with
+  // the same frames (a cut or a sub-range of this one) holds its own frame numbers.
+  edge.i = fi;
+  edge.j = fj;
+  edge.t_i = session_->frames[frames[a]].t;
+  edge.t_j = session_->frames[frames[b]].t;
   return edge;
 }
 

@@ -16,6 +16,7 @@ recon_add_test(e2e_export_test SOURCES export_test.cc DEPS recon_e2e_support rec
 recon_add_test(e2e_batch_test SOURCES batch_test.cc DEPS recon_e2e_support)
 recon_add_test(e2e_imu_fusion_test SOURCES imu_fusion_test.cc DEPS recon_e2e_support recon_core fmt::fmt)
 recon_add_test(e2e_run_folder_test SOURCES run_folder_test.cc DEPS recon_e2e_support)
+recon_add_test(e2e_shared_frames_test SOURCES shared_frames_test.cc DEPS recon_e2e_support)
 recon_add_shared_test(e2e_shared_test SOURCES shared_data_test.cc DEPS recon_e2e_support recon_core)
 recon_add_shared_test(e2e_localize_shared_test SOURCES localize_shared_test.cc DEPS recon_e2e_support recon_core)
 # Issue 19: wrong loops with real appearance injected through a stage before loop_closure.
