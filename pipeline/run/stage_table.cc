@@ -173,7 +173,18 @@ void StepExport(StageStep& s) {
   StageResults& r = s.results;
   ExportInputs in{*r.decode, *r.depth_filter, {}};
   const std::vector<StampedPose>& trajectory = *r.Trajectory();
-  for (size_t k = 0; k < trajectory.size(); ++k) in.trajectory[r.registration->frames[k]] = trajectory[k];
+  if (r.localize) {
+    // The localised trajectory holds the frames that are not lost, in order.
+    size_t next = 0;
+    for (size_t k = 0; k < r.localize->status.size(); ++k)
+      if (r.localize->status[k] != LocalizeStatus::kLost) in.trajectory[r.registration->frames[k]] = trajectory[next++];
+    if (trajectory.empty()) {
+      s.ctx.log().Info("export: no maps (the session was not localised)");
+      return;
+    }
+  } else {
+    for (size_t k = 0; k < trajectory.size(); ++k) in.trajectory[r.registration->frames[k]] = trajectory[k];
+  }
   ExportStage exporter(&s.ctx, in, s.config.exporting);
   exporter.Run(s.run_dir);
   for (const auto& item : exporter.outputs().items()) s.manifest["outputs"][item.key()] = item.value();
@@ -286,8 +297,11 @@ const StageTable& MonoStages() {
 
 StageTable LocalizeStages(std::shared_ptr<const SavedMap> map) {
   StageTable table;
-  for (const PipelineStage& s : DefaultStages())
+  const PipelineStage* export_stage = nullptr;
+  for (const PipelineStage& s : DefaultStages()) {
     if (s.decl.name != ExportStage::kName) table.push_back(s);
+    else export_stage = &s;
+  }
   const auto step = [map](StageStep& s) {
     StageResults& r = s.results;
     const PipelineConfig& c = s.config;
@@ -335,6 +349,9 @@ StageTable LocalizeStages(std::shared_ptr<const SavedMap> map) {
                               "optimisation"},
                              "the session placed in a saved run's map: trajectory in the map's frame, per-frame status"},
                    step, /*trajectory=*/true});
+  // The maps of the session in the map's frame (none when it was not localised), ready to set beside
+  // the map's own.
+  if (export_stage != nullptr) table.push_back(*export_stage);
   return table;
 }
 

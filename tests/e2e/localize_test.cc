@@ -8,6 +8,7 @@
 
 #include "pipeline/core/text.h"
 #include "tests/e2e/e2e_support.h"
+#include "tests/support/mesh_distance.h"
 
 namespace recon::test {
 namespace {
@@ -43,6 +44,18 @@ TEST(LocalizeE2E, ASecondVisitFromAnotherStartPoseIsPlacedInTheFirstVisitsMap) {
   int localised = 0;
   for (const auto& f : status["frames"]) localised += f["status"] == "localised";
   EXPECT_GE(localised, 2);
+  // The second visit's mesh is in the map's frame: it lies on the first visit's mesh (the bounds of a
+  // mesh against the true surface, tests/e2e/export_test.cc: 1 cm mean, 3 cm p95).
+  const Mesh map_mesh = ReadMeshPly(ReadFileOrDie(work / "runs/a/mesh.ply"));
+  const Mesh visit = ReadMeshPly(ReadFileOrDie(work / "runs/b_in_a/mesh.ply"));
+  ASSERT_FALSE(visit.vertices.empty());
+  const TriangleGrid grid(map_mesh);
+  std::vector<double> d;
+  for (size_t k = 0; k < visit.vertices.size(); k += 7) d.push_back(grid.Distance(visit.vertices[k].cast<double>()));
+  const DistanceStats s = Summarise(d);
+  std::printf("second visit's mesh to the map's: mean %.2f mm, p95 %.2f mm\n", 1e3 * s.mean, 1e3 * s.p95);
+  EXPECT_LE(s.mean, 0.01);
+  EXPECT_LE(s.p95, 0.03);
   // A re-run is all cache hits, and the map is not touched.
   const std::string map_before = ReadFileOrDie(work / "runs/a/trajectory.txt");
   const CommandResult again =
@@ -66,6 +79,7 @@ TEST(LocalizeE2E, ASessionOfAnotherPlaceIsNotLocalisedAndSaysSo) {
   const nlohmann::json loc = RunJson(work, "desk")["localize"];
   EXPECT_FALSE(loc["localised"].get<bool>());
   EXPECT_EQ(ReadFileOrDie(work / "runs/desk/trajectory.txt").find_first_of("0123456789"), std::string::npos);
+  EXPECT_FALSE(fs::exists(work / "runs/desk/mesh.glb"));  // no maps of a session placed nowhere
 }
 
 TEST(LocalizeE2E, AMapRunThatIsNotACompleteRunIsExit3NamingIt) {
