@@ -3,12 +3,12 @@
 #include <OpenEXR/ImfFrameBuffer.h>
 #include <OpenEXR/ImfHeader.h>
 #include <OpenEXR/ImfIO.h>
-#include <OpenEXR/ImfInputFile.h>
 #include <OpenEXR/ImfOutputFile.h>
-#include <OpenEXR/ImfStdIO.h>
+#include <OpenEXR/openexr.h>
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cstdint>
 #include <cstring>
 
@@ -17,36 +17,6 @@
 
 namespace recon {
 namespace {
-
-// Read-only IStream over bytes already in memory (avoids a copy into a std::istringstream).
-class MemoryIStream : public Imf::IStream {
- public:
-  explicit MemoryIStream(std::string_view bytes) : Imf::IStream("<memory>"), bytes_(bytes) {}
-  bool isMemoryMapped() const override { return true; }
-  char* readMemoryMapped(int n) override {
-    Check(n);
-    char* p = const_cast<char*>(bytes_.data()) + pos_;
-    pos_ += static_cast<uint64_t>(n);
-    return p;
-  }
-  bool read(char c[], int n) override {
-    Check(n);
-    std::memcpy(c, bytes_.data() + pos_, static_cast<size_t>(n));
-    pos_ += static_cast<uint64_t>(n);
-    return pos_ < bytes_.size();
-  }
-  uint64_t tellg() override { return pos_; }
-  void seekg(uint64_t pos) override { pos_ = pos; }
-
- private:
-  void Check(int n) const {
-    // pos_ may be anything a corrupt offset table seeks to: pos_ + n must not wrap around.
-    if (n < 0 || pos_ > bytes_.size() || static_cast<uint64_t>(n) > bytes_.size() - pos_)
-      throw Iex::InputExc("unexpected end of EXR data");
-  }
-  std::string_view bytes_;
-  uint64_t pos_ = 0;
-};
 
 // Write-only OStream into a std::string reserved up front (a std::ostringstream grows by doubling,
 // each step a reallocation, a copy and fresh pages to fault in, then copies once more in str()).
@@ -217,49 +187,128 @@ bool DecodeDepthExr(std::string_view bytes, cv::Mat* depth, std::string* error) 
   return DecodeDepthExrWithOpenExr(bytes, depth, error);
 }
 
-bool DecodeDepthExrWithOpenExr(std::string_view bytes, cv::Mat* depth, std::string* error) {
-  try {
-    MemoryIStream stream(bytes);
-    Imf::InputFile file(stream, 1);
-    const Imath::Box2i dw = file.header().dataWindow();
-    const int64_t wide = int64_t{dw.max.x} - dw.min.x + 1, high = int64_t{dw.max.y} - dw.min.y + 1;
-    if (!ImageSizeAllowed(wide, high)) {
-      *error = fmt::format("EXR data window {} x {} is not a size recon decodes", wide, high);
-      return false;
-    }
-    const int width = static_cast<int>(wide), height = static_cast<int>(high);
-    const Imf::ChannelList& channels = file.header().channels();
-    const char* name = nullptr;
-    for (const char* candidate : {"Z", "Y", "R", "depth", "D"})
-      if (channels.findChannel(candidate) != nullptr) {
-        name = candidate;
-        break;
-      }
-    if (name == nullptr) {
-      int count = 0;
-      for (auto it = channels.begin(); it != channels.end(); ++it) {
-        name = it.name();
-        ++count;
-      }
-      if (count != 1) {
-        *error = "EXR has no Z/Y/R/depth channel and more than one channel";
-        return false;
-      }
-    }
-    cv::Mat out(height, width, CV_32FC1);
-    Imf::FrameBuffer fb;
-    char* base = reinterpret_cast<char*>(out.ptr<float>()) -
-                 (static_cast<ptrdiff_t>(dw.min.x) + static_cast<ptrdiff_t>(dw.min.y) * width) *
-                     static_cast<ptrdiff_t>(sizeof(float));
-    fb.insert(name, Imf::Slice(Imf::FLOAT, base, sizeof(float), sizeof(float) * static_cast<size_t>(width)));
-    file.setFrameBuffer(fb);
-    file.readPixels(dw.min.y, dw.max.y);
-    *depth = out;
-    return true;
-  } catch (const std::exception& e) {
-    *error = e.what();
+namespace {
+
+// The bytes OpenEXRCore reads from: a span of memory.
+int64_t ReadMemory(exr_const_context_t, void* user, void* buffer, uint64_t size, uint64_t offset,
+                   exr_stream_error_func_ptr_t) {
+  const std::string_view& bytes = *static_cast<const std::string_view*>(user);
+  if (offset >= bytes.size()) return 0;
+  const uint64_t n = std::min<uint64_t>(size, bytes.size() - offset);
+  std::memcpy(buffer, bytes.data() + offset, n);
+  return static_cast<int64_t>(n);
+}
+
+int64_t MemorySize(exr_const_context_t, void* user) {
+  return static_cast<int64_t>(static_cast<const std::string_view*>(user)->size());
+}
+
+void QuietErrors(exr_const_context_t, exr_result_t, const char*) {}
+
+// The scan lines of one channel through OpenEXRCore, which checks every chunk's decompressed size
+// against what the header implies (OpenEXR 3.1's C++ reader does not: a run-length chunk that
+// unpacks short made it read past its buffer, found by the exr fuzz harness).
+bool DecodeScanlinesWithCore(exr_context_t ctx, const exr_attr_box2i_t& dw, const char* name, cv::Mat* out,
+                             std::string* error) {
+  int32_t lines = 0;
+  exr_result_t rv = exr_get_scanlines_per_chunk(ctx, 0, &lines);
+  if (rv != EXR_ERR_SUCCESS || lines < 1) {
+    *error = std::string("EXR scan lines per chunk: ") + exr_get_default_error_message(rv);
     return false;
   }
+  const int width = out->cols;
+  for (int64_t y = dw.min.y; y <= dw.max.y; y += lines) {
+    exr_chunk_info_t chunk;
+    rv = exr_read_scanline_chunk_info(ctx, 0, static_cast<int>(y), &chunk);
+    if (rv != EXR_ERR_SUCCESS) {
+      *error = fmt::format("EXR scan line {}: {}", y, exr_get_default_error_message(rv));
+      return false;
+    }
+    exr_decode_pipeline_t decoder = EXR_DECODE_PIPELINE_INITIALIZER;
+    rv = exr_decoding_initialize(ctx, 0, &chunk, &decoder);
+    if (rv == EXR_ERR_SUCCESS) {
+      const int64_t first = int64_t{chunk.start_y} - dw.min.y;
+      bool found = false;
+      for (int16_t c = 0; c < decoder.channel_count; ++c) {
+        exr_coding_channel_info_t& ch = decoder.channels[c];
+        ch.decode_to_ptr = nullptr;
+        if (std::strcmp(ch.channel_name, name) != 0) continue;
+        if (first < 0 || first + ch.height > out->rows || ch.width != width) break;
+        ch.decode_to_ptr = reinterpret_cast<uint8_t*>(out->ptr<float>(static_cast<int>(first)));
+        ch.user_pixel_stride = sizeof(float);
+        ch.user_line_stride = static_cast<int32_t>(sizeof(float) * static_cast<size_t>(width));
+        ch.user_bytes_per_element = sizeof(float);
+        ch.user_data_type = EXR_PIXEL_FLOAT;
+        found = true;
+      }
+      if (!found) {
+        exr_decoding_destroy(ctx, &decoder);
+        *error = fmt::format("EXR scan line {}: channel {} does not cover the chunk", y, name);
+        return false;
+      }
+      rv = exr_decoding_choose_default_routines(ctx, 0, &decoder);
+      if (rv == EXR_ERR_SUCCESS) rv = exr_decoding_run(ctx, 0, &decoder);
+    }
+    exr_decoding_destroy(ctx, &decoder);
+    if (rv != EXR_ERR_SUCCESS) {
+      *error = fmt::format("EXR scan line {}: {}", y, exr_get_default_error_message(rv));
+      return false;
+    }
+  }
+  return true;
+}
+
+}  // namespace
+
+bool DecodeDepthExrWithOpenExr(std::string_view bytes, cv::Mat* depth, std::string* error) {
+  exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
+  init.user_data = &bytes;
+  init.read_fn = &ReadMemory;
+  init.size_fn = &MemorySize;
+  init.error_handler_fn = &QuietErrors;
+  exr_context_t ctx = nullptr;
+  exr_result_t rv = exr_start_read(&ctx, "depth.exr", &init);
+  if (rv != EXR_ERR_SUCCESS) {
+    *error = std::string("not a readable EXR: ") + exr_get_default_error_message(rv);
+    exr_finish(&ctx);
+    return false;
+  }
+  const auto fail = [&](std::string why) {
+    *error = std::move(why);
+    exr_finish(&ctx);
+    return false;
+  };
+  exr_storage_t storage;
+  exr_attr_box2i_t dw;
+  const exr_attr_chlist_t* channels = nullptr;
+  if (exr_get_storage(ctx, 0, &storage) != EXR_ERR_SUCCESS || exr_get_data_window(ctx, 0, &dw) != EXR_ERR_SUCCESS ||
+      exr_get_channels(ctx, 0, &channels) != EXR_ERR_SUCCESS || channels == nullptr)
+    return fail("EXR header lacks its storage type, data window or channels");
+  if (storage != EXR_STORAGE_SCANLINE) return fail("EXR is tiled or deep: recon reads scan-line depth images");
+  const int64_t wide = int64_t{dw.max.x} - dw.min.x + 1, high = int64_t{dw.max.y} - dw.min.y + 1;
+  if (!ImageSizeAllowed(wide, high)) return fail(fmt::format("EXR data window {} x {} is not a size recon decodes", wide, high));
+  const exr_attr_chlist_entry_t* chosen = nullptr;
+  for (const char* candidate : {"Z", "Y", "R", "depth", "D"}) {
+    for (int k = 0; k < channels->num_channels && chosen == nullptr; ++k)
+      if (std::strcmp(channels->entries[k].name.str, candidate) == 0) chosen = &channels->entries[k];
+    if (chosen != nullptr) break;
+  }
+  if (chosen == nullptr) {
+    if (channels->num_channels != 1) return fail("EXR has no Z/Y/R/depth channel and more than one channel");
+    chosen = &channels->entries[0];
+  }
+  if (chosen->x_sampling != 1 || chosen->y_sampling != 1)
+    return fail(fmt::format("EXR channel {} is subsampled ({} x {}): depth needs every pixel", chosen->name.str,
+                            chosen->x_sampling, chosen->y_sampling));
+  cv::Mat out(static_cast<int>(high), static_cast<int>(wide), CV_32FC1);
+  const std::string name = chosen->name.str;
+  if (!DecodeScanlinesWithCore(ctx, dw, name.c_str(), &out, error)) {
+    exr_finish(&ctx);
+    return false;
+  }
+  exr_finish(&ctx);
+  *depth = out;
+  return true;
 }
 
 }  // namespace recon

@@ -209,12 +209,23 @@ TEST(FuzzRegressionTest, MalformedCacheManifestsAreDamagedEntries) {
 }
 
 // A depth EXR whose line offset table points near 2^64: the in-memory stream's bounds check wrapped
-// around (pos + n) and read outside the bytes. Now it is the end of the data, reported.
+// around (pos + n) and read outside the bytes. Now (OpenEXRCore reads the scan lines) the chunk is
+// refused, naming its line.
 TEST(FuzzRegressionTest, ExrOffsetPastTheEndIsAnErrorNotARead) {
   cv::Mat depth;
   std::string error;
   EXPECT_FALSE(DecodeDepthExr(Regression("exr", "seek_past_the_end.exr"), &depth, &error));
-  EXPECT_NE(error.find("unexpected end of EXR data"), std::string::npos) << error;
+  EXPECT_NE(error.find("EXR scan line 0"), std::string::npos) << error;
+}
+
+// A run-length compressed scan line that unpacks to fewer bytes than its 2056-pixel row: OpenEXR 3.1's
+// C++ reader copied the row out of the short buffer and read past it (a SEGV under ASan). OpenEXRCore
+// checks each chunk's unpacked size; the image is refused with the line named.
+TEST(FuzzRegressionTest, ExrRunLengthLineThatUnpacksShortIsRefused) {
+  cv::Mat depth;
+  std::string error;
+  EXPECT_FALSE(DecodeDepthExr(Regression("exr", "rle_line_unpacks_short.exr"), &depth, &error));
+  EXPECT_NE(error.find("EXR scan line"), std::string::npos) << error;
 }
 
 // A config string holding YAML syntax ("a #b" for loop_closure.vocabulary) was dumped unquoted, so the
